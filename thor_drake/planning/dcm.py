@@ -1,0 +1,657 @@
+"""Time-varying DCM planning and tracking (dissertation Ch. 4, Sec. 3.5.1).
+
+Pure numpy/scipy; no Drake import.  The Drake wrappers are in
+:mod:`thor_drake.planning.dcm_systems`.
+
+Planning (:func:`plan_dcm`), on a uniform grid of period ``dt`` (5 ms):
+
+1. eCMP: piecewise cubic polynomials (zero velocity at every break) that
+   stay in the base of support: in double support to the centre of the new
+   support foot, in single support to the toe-off point
+   (``toe_off_offset_m`` ahead of the ankle, inside the sole); optional
+   horizontal-moment offset (eq. 4.14).  The final double support ends at
+   the centre of the final stance.
+2. CoM height: starts ``com_height_m`` above the initial feet; each single
+   support moves it by a quintic (zero end velocity and acceleration) to
+   ``single_support_com_height_m`` above the support foot; double support
+   holds it.  alpha(t) = sqrt((zdd + g) / (z - z_ecmp)) (eq. 4.15).
+3. omega: reverse-time RK2 (Heun) of eq. 4.16 from omega_f = alpha(t_f);
+   omega_dot = omega^2 - alpha^2 (eq. 4.15), so omega^2 - omega_dot =
+   alpha^2 exactly on the grid.  Checks omega > rho and omega^2 - omega_dot
+   > beta (eq. 4.13 discussion) and names the first failing time.
+4. VRP (eq. 4.11); DCM by reverse-time RK2 (Heun) of eq. 4.17 from xi_f =
+   the final VRP (the DCM at rest above the final stance centre).  The
+   linear RK2 step is an affine map xi_k = P_k xi_{k+1} + q_k, evaluated
+   for all steps at once (cumulative products, in chunks).
+5. MPC over the first ``mpc_window_s`` (eqs. 4.18-4.19), one Cholesky
+   factorisation shared by the x, y, z axes (the matrix depends on omega
+   only), from the current DCM and its velocity from eq. 4.10 at the
+   current VRP.
+6. CoM by forward RK2 of eq. 4.7 from the initial CoM.
+
+Tracking (Sec. 3.5.1): :func:`vrp_command` (eq. 3.19, with the denominator
+omega - omega_dot/omega that Sec. 4.5.4 prints garbled) and
+:func:`momentum_rate_desired` (eq. 3.20, Drake [angular; linear] order).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from thor_drake.errors import ThorInputError
+from thor_drake.planning.footsteps import (
+    FootstepPlan, foot_point, sole_center, stance_center)
+
+GRAVITY = 9.81
+#: THOR's mass (Sec. 1.1: 60 kg); used for eq. 4.14 and contact forces.
+THOR_MASS_KG = 60.0
+
+
+class InfeasiblePlanError(ThorInputError):
+    """The plan violates omega > rho or omega^2 - omega_dot > beta."""
+
+
+@dataclass
+class DcmPlannerConfig:
+    """Settings of the time-varying DCM planner.
+
+    Args:
+        dt_s: sample period (s); None uses the plan's ``dt_s`` (default
+            0.005 s, Sec. 4.6).  The grid is uniform: the horizon is split
+            into round(T / dt_s) equal steps.
+        toe_off_offset_m: toe-off point ahead of the ankle along the foot's
+            x axis (m).  0.08 m is 4.5 cm ahead of the sole centre and 8 cm
+            short of the toe (+0.16 m), so the eCMP stays inside the sole.
+        rho: lower bound on omega (rad/s), Sec. 4.4 ("small positive").
+        beta: lower bound on omega^2 - omega_dot (1/s^2), Sec. 4.4.
+        mpc_window_s: MPC preview window (s), Sec. 4.5.3 (0.5 s; N = 100
+            steps at 5 ms).  0 disables the MPC (reverse-time plan only).
+        mpc_q: VRP error weight, Q = mpc_q * I (Sec. 4.5.3: I).
+        mpc_r: DCM acceleration weight, R = mpc_r * I (1e-4 I).
+        mpc_f: final DCM state weight, F = mpc_f * S_N (1e6 S_N; S_N
+            selects the final position and velocity errors).
+        constant_omega: use omega = sqrt(g / com_height_m), omega_dot = 0
+            (the time-invariant DCM of eq. 4.2) instead of eq. 4.16.
+        gravity: m/s^2.
+        mass_kg: total mass for eq. 4.14 and contact forces (kg).
+    """
+    dt_s: float | None = None
+    toe_off_offset_m: float = 0.08
+    rho: float = 0.1
+    beta: float = 0.1
+    mpc_window_s: float = 0.5
+    mpc_q: float = 1.0
+    mpc_r: float = 1e-4
+    mpc_f: float = 1e6
+    constant_omega: bool = False
+    gravity: float = GRAVITY
+    mass_kg: float = THOR_MASS_KG
+
+
+# ---------------------------------------------------------------------------
+# Piecewise polynomials with zero end derivatives
+# ---------------------------------------------------------------------------
+@dataclass
+class PiecewiseBlend:
+    """p(t) = start_i + (end_i - start_i) * h((t - b_i) / T_i) on
+    [b_i, b_{i+1}], with h the cubic 3s^2 - 2s^3 or the quintic
+    10s^3 - 15s^4 + 6s^5 (zero velocity, and for the quintic zero
+    acceleration, at both ends).  Constant outside the breaks."""
+    breaks: np.ndarray      # (P + 1,)
+    start: np.ndarray       # (P, d)
+    end: np.ndarray         # (P, d)
+    degree: int             # 3 or 5
+
+    def eval(self, t):
+        """Value and first two time derivatives at the times ``t``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        b = self.breaks
+        i = np.clip(np.searchsorted(b, t, side="right") - 1, 0, len(b) - 2)
+        T = b[i + 1] - b[i]
+        s = np.clip((t - b[i]) / T, 0.0, 1.0)
+        inside = ((t >= b[0]) & (t <= b[-1])).astype(float)
+        if self.degree == 3:
+            h = s * s * (3.0 - 2.0 * s)
+            hd = 6.0 * s * (1.0 - s) / T * inside
+            hdd = (6.0 - 12.0 * s) / (T * T) * inside
+        else:
+            s2 = s * s
+            h = s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
+            hd = 30.0 * s2 * (1.0 - s) ** 2 / T * inside
+            hdd = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (T * T) * inside
+        d = self.end[i] - self.start[i]
+        return (self.start[i] + h[:, None] * d, hd[:, None] * d,
+                hdd[:, None] * d)
+
+
+def ecmp_plan(plan: FootstepPlan, toe_off_offset_m: float = 0.08
+              ) -> PiecewiseBlend:
+    """The eCMP (= ZMP) plan of Sec. 4.5.1 as piecewise cubics (3-D)."""
+    p = stance_center(plan.initial_left_foot, plan.initial_right_foot)
+    breaks, starts, ends = [], [], []
+    for ph in plan.phases():
+        if ph.kind == "double":
+            target = (stance_center(ph.left, ph.right)
+                      if ph.next_support == "both"
+                      else sole_center(ph.foot_pose(ph.next_support)))
+        else:
+            target = foot_point(ph.foot_pose(ph.support), toe_off_offset_m)
+        breaks.append(ph.t_start)
+        starts.append(p)
+        ends.append(target)
+        p = target
+    breaks.append(plan.duration_s)
+    return PiecewiseBlend(np.array(breaks), np.array(starts), np.array(ends),
+                          3)
+
+
+def com_height_plan(plan: FootstepPlan) -> PiecewiseBlend:
+    """The nominal CoM height of Sec. 4.6 as piecewise quintics (1-D)."""
+    z = 0.5 * (plan.initial_left_foot[2] + plan.initial_right_foot[2]) \
+        + plan.com_height_m
+    breaks, starts, ends = [], [], []
+    for ph in plan.phases():
+        target = z
+        if ph.kind == "single":
+            target = ph.foot_pose(ph.support)[2] \
+                + plan.single_support_com_height_m
+        breaks.append(ph.t_start)
+        starts.append([z])
+        ends.append([target])
+        z = target
+    breaks.append(plan.duration_s)
+    return PiecewiseBlend(np.array(breaks), np.array(starts), np.array(ends),
+                          5)
+
+
+# ---------------------------------------------------------------------------
+# The plan
+# ---------------------------------------------------------------------------
+@dataclass
+class DcmTrajectory:
+    """A DCM plan sampled on ``t`` (all spatial arrays K x 3).
+
+    ``dcm``, ``dcm_dot`` and ``vrp`` are the final reference (MPC over the
+    first ``mpc_steps`` steps, reverse-time plan after it);
+    ``dcm_reverse``, ``dcm_dot_reverse`` and ``vrp_nominal`` are the
+    reverse-time plan alone.  ``com``/``com_dot`` come from forward
+    integration of eq. 4.7; ``com_height_nominal`` (K x 3: z, zd, zdd) is
+    the planned height.
+    """
+    t: np.ndarray
+    ecmp: np.ndarray
+    vrp: np.ndarray
+    omega: np.ndarray
+    omega_dot: np.ndarray
+    dcm: np.ndarray
+    dcm_dot: np.ndarray
+    com: np.ndarray
+    com_dot: np.ndarray
+    alpha: np.ndarray
+    com_height_nominal: np.ndarray
+    vrp_nominal: np.ndarray
+    dcm_reverse: np.ndarray
+    dcm_dot_reverse: np.ndarray
+    mpc_steps: int
+    dt: float
+    gravity: float = GRAVITY
+    mass_kg: float = THOR_MASS_KG
+    constant_omega: bool = False
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def horizon_s(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    @property
+    def drift_rate(self) -> np.ndarray:
+        """omega - omega_dot / omega, the DCM pole of eq. 4.10."""
+        return self.omega - self.omega_dot / self.omega
+
+    def contact_force(self) -> np.ndarray:
+        """Net contact force m (omega^2 - omega_dot)(x - r_ecmp) of the
+        planned CoM (eq. 4.12), N (K x 3)."""
+        lam = self.omega ** 2 - self.omega_dot
+        return self.mass_kg * lam[:, None] * (self.com - self.ecmp)
+
+    def arrays(self) -> dict:
+        """The arrays written to the npz file."""
+        return {k: getattr(self, k) for k in (
+            "t", "ecmp", "vrp", "omega", "omega_dot", "dcm", "dcm_dot",
+            "com", "com_dot")}
+
+    def sample(self, t: float) -> dict:
+        """Linear interpolation of the reference at time ``t`` (clamped to
+        the plan's interval)."""
+        tt = self.t
+        x = (float(t) - tt[0]) / self.dt
+        k = int(min(max(math.floor(x), 0), len(tt) - 2))
+        s = min(max(x - k, 0.0), 1.0)
+
+        def lerp(a):
+            return (1.0 - s) * a[k] + s * a[k + 1]
+        return {"dcm": lerp(self.dcm), "dcm_dot": lerp(self.dcm_dot),
+                "vrp": lerp(self.vrp), "ecmp": lerp(self.ecmp),
+                "omega": float(lerp(self.omega)),
+                "omega_dot": float(lerp(self.omega_dot)),
+                "com": lerp(self.com), "com_dot": lerp(self.com_dot)}
+
+
+def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
+             start_time: float = 0.0, initial_dcm=None, initial_vrp=None,
+             initial_com=None, initial_com_velocity=None,
+             horizontal_moment=None) -> DcmTrajectory:
+    """Plans the time-varying DCM over [start_time, end of plan].
+
+    Args:
+        plan: the footstep plan.
+        config: planner settings (defaults: :class:`DcmPlannerConfig`).
+        start_time: planning start (s), e.g. a double-support onset when
+            replanning.
+        initial_dcm: current DCM (m); default from the initial CoM state
+            by eq. 4.6 with the planned omega at ``start_time``.
+        initial_vrp: VRP used for the initial DCM velocity (eq. 4.10);
+            default the planned VRP at ``start_time``.
+        initial_com, initial_com_velocity: start of the forward CoM
+            integration; default the plan's initial CoM state when
+            start_time is 0, else the nominal CoM from a first pass.
+        horizontal_moment: optional desired moments about the CoM
+            [tau_x, tau_y] (N m), shape (2,) or (K, 2), shifting the eCMP
+            away from the ZMP (eq. 4.14).
+
+    Raises:
+        InfeasiblePlanError: omega <= rho or omega^2 - omega_dot <= beta
+            somewhere; the message names the time.
+        ThorInputError: bad settings.
+    """
+    cfg = config or DcmPlannerConfig()
+    g = float(cfg.gravity)
+    dt_nom = float(cfg.dt_s if cfg.dt_s is not None else plan.dt_s)
+    if not dt_nom > 0:
+        raise ThorInputError(f"dt_s must be > 0, got {dt_nom}")
+    if cfg.mpc_window_s < 0:
+        raise ThorInputError("mpc_window_s must be >= 0")
+    if min(cfg.mpc_q, cfg.mpc_f) < 0 or not cfg.mpc_r > 0:
+        raise ThorInputError("need mpc_q >= 0, mpc_f >= 0, mpc_r > 0")
+    t_f = plan.duration_s
+    t0 = float(start_time)
+    if not 0.0 <= t0 < t_f:
+        raise ThorInputError(
+            f"start_time {t0} s is outside the plan [0, {t_f}) s")
+    K = max(1, int(round((t_f - t0) / dt_nom)))
+    t = t0 + (t_f - t0) * np.arange(K + 1) / K
+    h = (t_f - t0) / K
+
+    # 1. eCMP (Sec. 4.5.1) and CoM height (Sec. 4.6).
+    ecmp, _, _ = ecmp_plan(plan, cfg.toe_off_offset_m).eval(t)
+    z, zd, zdd = (a[:, 0] for a in com_height_plan(plan).eval(t))
+    if horizontal_moment is not None:
+        tau = np.broadcast_to(np.asarray(horizontal_moment, float), (K + 1, 2))
+        scale = 1.0 / (cfg.mass_kg * (g + zdd))          # (eq. 4.14)
+        ecmp = ecmp.copy()
+        ecmp[:, 0] += scale * tau[:, 1]
+        ecmp[:, 1] -= scale * tau[:, 0]
+    dz = z - ecmp[:, 2]
+    bad = np.nonzero(dz <= 0.0)[0]
+    if bad.size:
+        k = bad[0]
+        raise InfeasiblePlanError(
+            f"{plan.source}: CoM is not above the eCMP at t = {t[k]:.3f} s "
+            f"(z_com - z_ecmp = {dz[k]:.3f} m)")
+    alpha2 = (zdd + g) / dz                                # (eq. 4.15)
+    bad = np.nonzero(alpha2 <= cfg.beta)[0]
+    if bad.size:
+        k = bad[0]
+        raise InfeasiblePlanError(
+            f"{plan.source}: omega^2 - omega_dot = {alpha2[k]:.4g} <= beta "
+            f"= {cfg.beta:g} at t = {t[k]:.3f} s (zdd_com = {zdd[k]:.3f} "
+            "m/s^2)")
+    alpha = np.sqrt(alpha2)
+
+    # 2. omega (eqs. 4.15, 4.16).
+    if cfg.constant_omega:
+        w0 = math.sqrt(g / plan.com_height_m)
+        omega = np.full(K + 1, w0)
+        omega_dot = np.zeros(K + 1)
+    else:
+        omega = reverse_rk2_omega(alpha2, h, alpha[-1])
+        omega_dot = omega * omega - alpha2                 # (eq. 4.15)
+    bad = np.nonzero(omega <= cfg.rho)[0]
+    if bad.size:
+        k = bad[0]
+        raise InfeasiblePlanError(
+            f"{plan.source}: omega = {omega[k]:.4g} rad/s <= rho = "
+            f"{cfg.rho:g} at t = {t[k]:.3f} s")
+    lam = omega * omega - omega_dot                        # = alpha^2
+    bad = np.nonzero(lam <= cfg.beta)[0]
+    if bad.size:
+        k = bad[0]
+        raise InfeasiblePlanError(
+            f"{plan.source}: omega^2 - omega_dot = {lam[k]:.4g} <= beta = "
+            f"{cfg.beta:g} at t = {t[k]:.3f} s")
+
+    # 3. VRP (eq. 4.11) and reverse-time DCM (eq. 4.17).
+    vrp = ecmp.copy()
+    vrp[:, 2] += g / lam                                   # (eq. 4.11)
+    a = omega - omega_dot / omega                          # (eq. 4.10)
+    xi_rev = reverse_rk2_dcm(a, vrp, h, vrp[-1])
+    xi_dot_rev = a[:, None] * (xi_rev - vrp)               # (eq. 4.10)
+
+    # 4. MPC over the preview window (eqs. 4.18, 4.19).
+    if initial_dcm is None:
+        if initial_com is None and t0 == 0.0:
+            x0 = plan.initial_com_position()
+            v0 = plan.initial_com_velocity
+        elif initial_com is not None:
+            x0 = np.asarray(initial_com, float)
+            v0 = (np.zeros(3) if initial_com_velocity is None
+                  else np.asarray(initial_com_velocity, float))
+        else:
+            x0, v0 = None, None
+        xi0 = (xi_rev[0].copy() if x0 is None
+               else x0 + v0 / omega[0])                    # (eq. 4.6)
+    else:
+        xi0 = np.asarray(initial_dcm, dtype=float).reshape(3)
+    r0 = vrp[0] if initial_vrp is None else np.asarray(initial_vrp, float)
+    N = min(K, int(round(cfg.mpc_window_s / h)))
+    dcm, dcm_dot, vrp_out = xi_rev.copy(), xi_dot_rev.copy(), vrp.copy()
+    if N > 0:
+        xi_dot0 = a[0] * (xi0 - r0)                        # (eq. 4.10)
+        xm, xdm, ym = dcm_mpc(xi0, xi_dot0, omega[:N + 1], omega_dot[:N + 1],
+                              vrp[:N + 1], xi_rev[:N + 1],
+                              xi_dot_rev[:N + 1], h, q=cfg.mpc_q,
+                              r=cfg.mpc_r, f=cfg.mpc_f)
+        dcm[:N + 1], dcm_dot[:N + 1], vrp_out[:N + 1] = xm, xdm, ym
+    else:
+        dcm[0] = xi0
+
+    # 5. CoM by forward integration of eq. 4.7.
+    if initial_com is not None:
+        x0 = np.asarray(initial_com, float)
+    elif t0 == 0.0:
+        x0 = plan.initial_com_position()
+    else:
+        x0 = dcm[0] - (np.zeros(3) if initial_com_velocity is None else
+                       np.asarray(initial_com_velocity, float)) / omega[0]
+    com = forward_rk2_com(omega, dcm, h, x0)
+    com_dot = omega[:, None] * (dcm - com)                 # (eq. 4.7)
+
+    return DcmTrajectory(
+        t=t, ecmp=ecmp, vrp=vrp_out, omega=omega, omega_dot=omega_dot,
+        dcm=dcm, dcm_dot=dcm_dot, com=com, com_dot=com_dot, alpha=alpha,
+        com_height_nominal=np.stack([z, zd, zdd], axis=1), vrp_nominal=vrp,
+        dcm_reverse=xi_rev, dcm_dot_reverse=xi_dot_rev, mpc_steps=N, dt=h,
+        gravity=g, mass_kg=cfg.mass_kg, constant_omega=cfg.constant_omega)
+
+
+# ---------------------------------------------------------------------------
+# Integrators
+# ---------------------------------------------------------------------------
+def reverse_rk2_omega(alpha2: np.ndarray, h: float, omega_f: float
+                      ) -> np.ndarray:
+    """Reverse-time RK2 (Heun) of eq. 4.16 on a uniform grid.
+
+    d(omega)/d(t_r) = alpha^2(t_r) - omega^2 with omega(t_f) = omega_f,
+    i.e. one step from t_{k+1} back to t_k:
+    f1 = omega_{k+1}^2 - alpha_{k+1}^2, w~ = omega_{k+1} - h f1,
+    f2 = w~^2 - alpha_k^2, omega_k = omega_{k+1} - h (f1 + f2) / 2.
+    Sequential by nature; scalar floats.
+    """
+    a2 = alpha2.tolist()
+    n = len(a2)
+    w = [0.0] * n
+    wk = float(omega_f)
+    w[-1] = wk
+    hh = 0.5 * h
+    for k in range(n - 2, -1, -1):
+        f1 = wk * wk - a2[k + 1]                           # (eq. 4.16)
+        wt = wk - h * f1
+        wk = wk - hh * (f1 + wt * wt - a2[k])
+        w[k] = wk
+    return np.array(w)
+
+
+def reverse_rk2_dcm(a: np.ndarray, r: np.ndarray, h: float, xi_f
+                    ) -> np.ndarray:
+    """Reverse-time RK2 (Heun) of eq. 4.17: xi_dot = a (xi - r).
+
+    The step from t_{k+1} back to t_k is affine, xi_k = P_k xi_{k+1} + q_k:
+    P_k = 1 - h (a_k + a_{k+1}) / 2 + h^2 a_k a_{k+1} / 2,
+    q_k = h (a_{k+1} r_{k+1} (1 - h a_k) + a_k r_k) / 2,
+    identical to f1 = a_{k+1}(xi_{k+1} - r_{k+1}), xi~ = xi_{k+1} - h f1,
+    f2 = a_k (xi~ - r_k), xi_k = xi_{k+1} - h (f1 + f2) / 2.
+    """
+    a0, a1 = a[:-1], a[1:]
+    P = 1.0 - 0.5 * h * (a0 + a1) + 0.5 * h * h * a0 * a1
+    q = 0.5 * h * ((a1 * (1.0 - h * a0))[:, None] * r[1:]
+                   + a0[:, None] * r[:-1])
+    out = _affine_scan(P[::-1], q[::-1], np.asarray(xi_f, float))
+    return out[::-1].copy()
+
+
+def forward_rk2_com(omega: np.ndarray, xi: np.ndarray, h: float, x0
+                    ) -> np.ndarray:
+    """Forward RK2 (Heun) of eq. 4.7, x_dot = omega (xi - x), as the affine
+    map x_{k+1} = P_k x_k + q_k."""
+    w0, w1 = omega[:-1], omega[1:]
+    P = 1.0 - 0.5 * h * w0 - 0.5 * h * w1 * (1.0 - h * w0)
+    q = 0.5 * h * ((w0 * (1.0 - h * w1))[:, None] * xi[:-1]
+                   + w1[:, None] * xi[1:])
+    return _affine_scan(P, q, np.asarray(x0, float))
+
+
+def _affine_scan(P: np.ndarray, q: np.ndarray, x0: np.ndarray,
+                 chunk: int = 256) -> np.ndarray:
+    """x_{k+1} = P_k x_k + q_k for k = 0..n-1 (x: rows of q's width).
+
+    Within a chunk, x_{j+1} = G_j (x_0 + sum_{i<=j} q_i / G_i) with
+    G_j = prod_{i<=j} P_i; chunking keeps G far from under/overflow.  Falls
+    back to a loop if a product vanishes.
+    """
+    n = len(P)
+    out = np.empty((n + 1, q.shape[1]))
+    out[0] = x0
+    x = out[0]
+    for s in range(0, n, chunk):
+        e = min(n, s + chunk)
+        G = np.cumprod(P[s:e])
+        if not (np.all(np.isfinite(G)) and np.min(np.abs(G)) > 1e-200):
+            for k in range(s, e):
+                out[k + 1] = P[k] * out[k] + q[k]
+        else:
+            out[s + 1:e + 1] = G[:, None] * (
+                x + np.cumsum(q[s:e] / G[:, None], axis=0))
+        x = out[e]
+    return out
+
+
+# ---------------------------------------------------------------------------
+# MPC (eqs. 4.18, 4.19)
+# ---------------------------------------------------------------------------
+def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
+            dt: float, *, q: float = 1.0, r: float = 1e-4, f: float = 1e6):
+    """Linear MPC of the DCM over N = len(omega) - 1 steps, per axis.
+
+    State [xi; xi_dot], input u = DCM acceleration, output y = VRP
+    (eq. 4.18): A = [[1, dt], [0, 1]], B = [dt^2/2; dt],
+    C_k = [1, -omega_k / (omega_k^2 - omega_dot_k)].  Cost (eq. 4.19)
+    1/2 |v_y - v_ys|_Q^2 + 1/2 |v_u|_R^2 + 1/2 |v_xi - v_xis|_F^2 with
+    Q = q I, R = r I, F = f S_N.  The normal equations A_u v_u = b_u are
+    solved by one Cholesky factorisation for all three axes.
+
+    Args:
+        xi0, xi_dot0: initial DCM position and velocity (3,).
+        omega, omega_dot: (N + 1,) on the window (index 0 = now).
+        vrp_ref, xi_ref, xi_dot_ref: reverse-time plan (N + 1, 3).
+
+    Returns:
+        (xi, xi_dot, vrp), each (N + 1, 3), index 0 = the initial state.
+    """
+    N = len(omega) - 1
+    c = omega / (omega * omega - omega_dot)                # -C_k[1]
+    i = np.arange(1, N + 1)
+    j = np.arange(N)
+    m = i[:, None] - 1 - j[None, :]                        # A^m B
+    dt2 = dt * dt
+    phi_u_y = np.where(m >= 0, 0.5 * dt2 + m * dt2 - c[1:, None] * dt, 0.0)
+    xi0 = np.asarray(xi0, float)
+    xi_dot0 = np.asarray(xi_dot0, float)
+    # Phi_0^y xi_0 - v_ys, (N, 3).
+    y_free = (xi0[None, :] + (i * dt - c[1:])[:, None] * xi_dot0[None, :]
+              - vrp_ref[1:])
+    # Final state rows of Phi_u^xi and the free final-state error.
+    p_row = 0.5 * dt2 + (N - 1 - j) * dt2
+    v_row = np.full(N, dt)
+    e_pos = xi0 + N * dt * xi_dot0 - xi_ref[N]
+    e_vel = xi_dot0 - xi_dot_ref[N]
+    A_u = q * (phi_u_y.T @ phi_u_y) + f * (np.outer(p_row, p_row)
+                                           + np.outer(v_row, v_row))
+    A_u[np.diag_indices(N)] += r
+    b_u = -q * (phi_u_y.T @ y_free) - f * (np.outer(p_row, e_pos)
+                                           + np.outer(v_row, e_vel))
+    u = scipy.linalg.cho_solve(scipy.linalg.cho_factor(A_u, check_finite=False),
+                               b_u, check_finite=False)
+    xi_dot = np.empty((N + 1, 3))
+    xi_dot[0] = xi_dot0
+    np.cumsum(dt * u, axis=0, out=xi_dot[1:])
+    xi_dot[1:] += xi_dot0
+    xi = np.empty((N + 1, 3))
+    xi[0] = xi0
+    np.cumsum(dt * xi_dot[:-1] + 0.5 * dt2 * u, axis=0, out=xi[1:])
+    xi[1:] += xi0
+    vrp = xi - c[:, None] * xi_dot                         # (eq. 4.18)
+    return xi, xi_dot, vrp
+
+
+# ---------------------------------------------------------------------------
+# Consistency figures
+# ---------------------------------------------------------------------------
+def consistency(traj: DcmTrajectory) -> dict:
+    """Self-consistency figures of a plan (for the CLI JSON and tests).
+
+    - ``dcm_residual_max``: max over steps (the MPC/plan junction step
+      excluded) of |(xi_{k+1} - xi_k)/dt - (xi_dot_k + xi_dot_{k+1})/2|,
+      with xi_dot from eq. 4.10 (m/s); O(dt^2) for the RK2 plan, 0 in the
+      MPC window.
+    - ``junction_gap_m``: |MPC xi_N - reverse-time xi_N| (m).
+    - ``omega_residual_max``: the same one-step residual for omega with
+      omega_dot from eq. 4.15 (rad/s^2).
+    - ``com_height_error_max_m``: max |z_com - z_nominal| of the forward
+      CoM (m) (time-varying omega only).
+    - ``mpc_initial_error_m``: |xi_0 - given initial DCM| is 0 by
+      construction, so this reports |xi_0 - reverse-time xi_0| (m), the
+      inconsistency the MPC removes.
+    """
+    h = traj.dt
+    N = traj.mpc_steps
+    xi, xid = traj.dcm, traj.dcm_dot
+    res = np.linalg.norm((xi[1:] - xi[:-1]) / h - 0.5 * (xid[1:] + xid[:-1]),
+                         axis=1)
+    if N > 0 and N < len(res):
+        res[N] = 0.0
+    w, wd = traj.omega, traj.omega_dot
+    wres = np.abs((w[1:] - w[:-1]) / h - 0.5 * (wd[1:] + wd[:-1]))
+    out = {
+        "dcm_residual_max": float(res.max()),
+        "junction_gap_m": float(np.linalg.norm(
+            traj.dcm[N] - traj.dcm_reverse[N])) if N > 0 else 0.0,
+        "omega_residual_max": float(wres.max()),
+        "mpc_initial_error_m": float(np.linalg.norm(
+            traj.dcm[0] - traj.dcm_reverse[0])),
+    }
+    if not traj.constant_omega:
+        out["com_height_error_max_m"] = float(np.max(np.abs(
+            traj.com[:, 2] - traj.com_height_nominal[:, 0])))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Tracking (eqs. 3.19, 3.20)
+# ---------------------------------------------------------------------------
+@dataclass
+class DcmTrackerConfig:
+    """Gains of the DCM tracking law (eq. 3.19) and momentum objective
+    (eq. 3.20).  Defaults are the hardware values of Sec. 3.7; use
+    :meth:`simulation_ch4` for the Ch. 4 simulation set (Sec. 4.6).
+
+    Args:
+        k_xi: proportional gains [x, y, z] (1/s); Sec. 3.7: 2.5 horizontal,
+            7.5 vertical ("a higher stiffness in the vertical axis was
+            necessary ... due to the larger reaction forces").
+        k_Xi: integral gains [x, y, z] (1/s^2); Sec. 3.7: 0.75.
+        b_k: angular momentum damping (1/s), k_dot_d = -b_k k (eq. 3.20);
+            Table 3.1 lists 0 for the angular momentum task.
+        mass_kg: total mass (kg), Sec. 1.1: 60 kg.
+        period_s: update period (s); the whole-body controller runs at
+            150 Hz (Sec. 3.6).
+    """
+    k_xi: tuple = (2.5, 2.5, 7.5)
+    k_Xi: tuple = (0.75, 0.75, 0.75)
+    b_k: float = 0.0
+    mass_kg: float = THOR_MASS_KG
+    period_s: float = 1.0 / 150.0
+
+    @classmethod
+    def simulation_ch4(cls, **kwargs) -> "DcmTrackerConfig":
+        """Sec. 4.6 gains: k_xi = 2.0, k_Xi = 0.3 on every axis."""
+        return cls(k_xi=(2.0, 2.0, 2.0), k_Xi=(0.3, 0.3, 0.3), **kwargs)
+
+    def __post_init__(self):
+        for name in ("k_xi", "k_Xi"):
+            v = np.broadcast_to(np.asarray(getattr(self, name), float), (3,))
+            if not (np.all(np.isfinite(v)) and np.all(v >= 0)):
+                raise ThorInputError(f"{name} must be 3 finite gains >= 0")
+            setattr(self, name, tuple(float(x) for x in v))
+        if not (self.b_k >= 0 and self.mass_kg > 0 and self.period_s > 0):
+            raise ThorInputError("need b_k >= 0, mass_kg > 0, period_s > 0")
+
+
+def dcm_from_com(com, com_dot, omega: float) -> np.ndarray:
+    """The time-varying DCM xi = x + x_dot / omega (eq. 4.6)."""
+    return np.asarray(com, float) + np.asarray(com_dot, float) / omega
+
+
+def vrp_command(dcm, dcm_ref, dcm_dot_ref, dcm_error_integral, omega: float,
+                omega_dot: float, k_xi, k_Xi) -> np.ndarray:
+    """Commanded VRP of the DCM tracking law (eq. 3.19):
+
+    r_vrp = xi - (xi_dot_r + k_xi (xi_r - xi) + k_Xi int(xi_r - xi) dt)
+                 / (omega - omega_dot / omega).
+
+    Raises:
+        ValueError: omega - omega_dot / omega <= 0 (uncontrollable).
+    """
+    a = omega - omega_dot / omega                          # (eq. 4.10)
+    if not a > 0:
+        raise ValueError(
+            f"omega - omega_dot/omega = {a:g} must be > 0 (eq. 3.19)")
+    xi = np.asarray(dcm, float)
+    e = np.asarray(dcm_ref, float) - xi
+    v = (np.asarray(dcm_dot_ref, float) + np.asarray(k_xi) * e
+         + np.asarray(k_Xi) * np.asarray(dcm_error_integral, float))
+    return xi - v / a                                      # (eq. 3.19)
+
+
+def momentum_rate_desired(com, vrp, omega: float, omega_dot: float,
+                          mass_kg: float, angular_momentum=None,
+                          b_k: float = 0.0) -> np.ndarray:
+    """Desired centroidal momentum rate (eq. 3.20), Drake order
+    [k_dot; l_dot] (6,):  l_dot = m (omega^2 - omega_dot)(x - r_vrp) (total
+    linear momentum rate, gravity included: sum f_c - m g), k_dot = -b_k k
+    (zero if ``angular_momentum`` is None)."""
+    lam = omega * omega - omega_dot
+    l_dot = mass_kg * lam * (np.asarray(com, float)
+                             - np.asarray(vrp, float))     # (eq. 3.20)
+    k_dot = (np.zeros(3) if angular_momentum is None
+             else -b_k * np.asarray(angular_momentum, float))
+    return np.concatenate([k_dot, l_dot])
+
+
+def with_config(config: DcmPlannerConfig, **changes) -> DcmPlannerConfig:
+    """A copy of ``config`` with ``changes`` applied."""
+    return dataclasses.replace(config, **changes)
