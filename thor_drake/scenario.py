@@ -1,0 +1,311 @@
+"""Scenario files: the declarative description of one runnable diagram.
+
+A scenario YAML file (``diagrams/*.yaml``) fills the :class:`Scenario`
+dataclass below.  Every field has a default, so a file only lists what
+differs.  Swappable parts are tagged unions selected with ``!ClassName``
+(the Drake ``examples/hardware_sim`` idiom), e.g. ``terrain: !Grass {}``.
+Top-level keys starting with ``_`` are ignored (use them for YAML anchors).
+
+Loading is two-pass: the file, then ``--set dotted.key=value`` overrides,
+each type-checked (:mod:`thor_drake.schema`).  The full schema reference,
+with units and defaults, is ``docs/scenarios.md``.
+"""
+
+import dataclasses as dc
+import math
+from typing import Optional
+
+from thor_drake.errors import ThorInputError
+from thor_drake.schema import apply_override, load_typed, read_text
+from thor_drake.world.terrain import Cement, TerrainConfig, validate_terrain
+
+
+@dc.dataclass
+class PlantSettings:
+    """The MultibodyPlant.
+
+    Attributes:
+        time_step: plant step (s); discrete SAP.  1 ms (1/1024 would be
+            exact in binary, but 1 ms keeps the 500 Hz bus a whole multiple).
+        contact_model: "point" (fast; the feet have corner spheres) or
+            "hydroelastic_with_fallback".
+        discrete_contact_approximation: "sap", "lagged" or "similar".
+    """
+    time_step: float = 0.001
+    contact_model: str = "point"
+    discrete_contact_approximation: str = "sap"
+
+
+@dc.dataclass
+class InitialState:
+    """Where THOR starts.
+
+    Attributes:
+        crouch_rad: hip/knee/ankle pitch crouch angle of the nominal posture
+            (knee at twice this); the default stands the CoM at 0.80 m.
+        drop_height_m: height of the soles above the ground at t = 0 (m).
+        xy_m: pelvis position in the ground plane (m).
+        yaw_rad: heading (rad).
+    """
+    crouch_rad: float = 0.54
+    drop_height_m: float = 0.02
+    xy_m: list[float] = dc.field(default_factory=lambda: [0.0, 0.0])
+    yaw_rad: float = 0.0
+
+
+@dc.dataclass
+class SensorConfig:
+    """Station sensor models (noise is seeded by ``Scenario.random_seed``).
+
+    Attributes:
+        noise: master switch for all sensor noise.
+        encoder_bits: absolute joint encoder resolution (bits per turn);
+            15-bit encoders on THOR's hip and ankle joints (Sec. 2.3.4).
+        joint_velocity_filter_hz: corner of the first-order filter on the
+            differentiated encoder signal (Sec. 3.6.2's encoder derivative;
+            50 Hz like D(s) of Sec. 2.3.4).
+        ahrs_orientation_noise_rad: AHRS attitude noise, RMS per axis
+            (assumption: a MEMS AHRS of the 3DM-GX3 class, about 0.5 deg).
+        ahrs_gyro_noise_rad_s: AHRS angular-velocity noise, RMS per axis
+            (assumption: 0.01 rad/s).
+        ft_force_noise_n: foot F/T force noise, RMS per axis (assumption).
+        ft_torque_noise_nm: foot F/T torque noise, RMS per axis (assumption).
+        rate_hz: sensor sampling rate (the 500 Hz bus, Sec. 2.3.2).
+    """
+    noise: bool = True
+    encoder_bits: int = 15
+    joint_velocity_filter_hz: float = 50.0
+    ahrs_orientation_noise_rad: float = 0.0087
+    ahrs_gyro_noise_rad_s: float = 0.01
+    ft_force_noise_n: float = 1.0
+    ft_torque_noise_nm: float = 0.1
+    rate_hz: float = 500.0
+
+
+@dc.dataclass
+class IdealActuation:
+    """Ideal joint torques: the eq. 2.20 impedance law at the bus rate.
+
+    tau = K (q_d - q) + B (qdot_d - qdot) + tau_ff, computed every
+    1/``bus_rate_hz`` from the true joint state, held in between, and
+    clamped at the joint effort limits.
+
+    Attributes:
+        bus_rate_hz: setpoint bus rate (500 Hz, Sec. 2.3.2).
+    """
+    bus_rate_hz: float = 500.0
+
+
+ActuationConfig = IdealActuation
+
+
+@dc.dataclass
+class JointGains:
+    """Joint stiffness (N m/rad) and damping (N m s/rad) per joint group.
+
+    The impedance law runs explicitly at the 500 Hz bus rate, so damping is
+    bounded by the smallest link inertia a joint drives: B T / I must stay
+    well below 2 (T = 2 ms).  The defaults respect that with the feet in the
+    air (foot about ankle: I ~ 0.005 kg m^2; hand about wrist ~ 0.002).
+    """
+    hip_yaw_stiffness: float = 1000.0
+    hip_yaw_damping: float = 10.0
+    leg_stiffness: float = 2000.0      # hip roll, hip pitch, knee
+    leg_damping: float = 40.0
+    ankle_stiffness: float = 800.0     # ankle pitch and roll
+    ankle_damping: float = 2.0
+    waist_stiffness: float = 1000.0
+    waist_damping: float = 20.0
+    arm_stiffness: float = 150.0
+    arm_damping: float = 3.0
+    wrist_stiffness: float = 20.0
+    wrist_damping: float = 0.3
+    head_stiffness: float = 20.0
+    head_damping: float = 0.3
+
+
+@dc.dataclass
+class PostureHold:
+    """Holds the initial posture with constant joint impedance setpoints.
+
+    The plant check of the Foundation: no balance control, only stiff
+    joints through the station's setpoint ports (zero feedforward).
+
+    Attributes:
+        gains: joint impedance gains.
+    """
+    gains: JointGains = dc.field(default_factory=JointGains)
+
+
+ControllerConfig = PostureHold
+
+
+@dc.dataclass
+class Push:
+    """A push: a constant world-frame force at a body's origin.
+
+    Attributes:
+        body: body name (default the torso).
+        time_s: start time (s).
+        duration_s: duration (s).
+        force_n: force [x, y, z] in world axes (x forward, y left) (N).
+    """
+    body: str = "torso"
+    time_s: float = 1.0
+    duration_s: float = 0.1
+    force_n: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dc.dataclass
+class VisualizationConfig:
+    """Meshcat recording.
+
+    Attributes:
+        publish_period_s: visualizer publish period (s) (1/32: exact in
+            binary, cf. drake#15021).
+        show_contact_forces: draw contact forces.
+    """
+    publish_period_s: float = 1.0 / 32.0
+    show_contact_forces: bool = True
+
+
+@dc.dataclass
+class MetricsConfig:
+    """Run metrics.
+
+    Attributes:
+        fall_pelvis_height_m: ``fell`` when the pelvis drops below this
+            height above the initial ground height (m).
+        sample_period_s: metrics sampling period (s).
+        settle_time_s: metrics that describe steady state ignore the time
+            before this (s).
+    """
+    fall_pelvis_height_m: float = 0.5
+    sample_period_s: float = 0.01
+    settle_time_s: float = 1.0
+
+
+@dc.dataclass
+class Scenario:
+    """One runnable diagram.
+
+    Attributes:
+        random_seed: seeds every random element (sensor noise, gravel).
+        simulation_duration: simulated time (s).
+        plant: MultibodyPlant settings.
+        terrain: the ground (a tagged union, e.g. ``!Grass {}``).
+        initial: THOR's initial state.
+        actuation: how joint setpoints become torques.
+        sensors: sensor models.
+        controller: the high-level controller.
+        push: an optional push.
+        visualization: Meshcat recording options.
+        metrics: metrics options.
+    """
+    random_seed: int = 0
+    simulation_duration: float = 5.0
+    plant: PlantSettings = dc.field(default_factory=PlantSettings)
+    terrain: TerrainConfig = dc.field(default_factory=Cement)
+    initial: InitialState = dc.field(default_factory=InitialState)
+    actuation: ActuationConfig = dc.field(default_factory=IdealActuation)
+    sensors: SensorConfig = dc.field(default_factory=SensorConfig)
+    controller: ControllerConfig = dc.field(default_factory=PostureHold)
+    push: Optional[Push] = None
+    visualization: VisualizationConfig = dc.field(
+        default_factory=VisualizationConfig)
+    metrics: MetricsConfig = dc.field(default_factory=MetricsConfig)
+
+
+def _positive(name, value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value)
+            and value > 0):
+        raise ThorInputError(f"{name} must be positive, got {value!r}")
+
+
+def _nonnegative(name, value):
+    if not (math.isfinite(value) and value >= 0):
+        raise ThorInputError(f"{name} must be >= 0, got {value!r}")
+
+
+def validate(s: Scenario) -> Scenario:
+    """Range checks that the type checker cannot express."""
+    _nonnegative("simulation_duration", s.simulation_duration)
+    _positive("plant.time_step", s.plant.time_step)
+    if s.plant.contact_model not in ("point", "hydroelastic_with_fallback",
+                                     "hydroelastic"):
+        raise ThorInputError(
+            "plant.contact_model must be 'point', 'hydroelastic' or "
+            f"'hydroelastic_with_fallback', got {s.plant.contact_model!r}")
+    if s.plant.discrete_contact_approximation not in ("sap", "lagged",
+                                                      "similar"):
+        raise ThorInputError(
+            "plant.discrete_contact_approximation must be 'sap', 'lagged' "
+            f"or 'similar', got {s.plant.discrete_contact_approximation!r}")
+    validate_terrain(s.terrain)
+    _nonnegative("initial.drop_height_m", s.initial.drop_height_m)
+    if len(s.initial.xy_m) != 2:
+        raise ThorInputError("initial.xy_m must be [x, y]")
+    _positive("actuation.bus_rate_hz", s.actuation.bus_rate_hz)
+    period = 1.0 / s.actuation.bus_rate_hz
+    ratio = period / s.plant.time_step
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ThorInputError(
+            "actuation.bus_rate_hz must give a period that is a whole "
+            f"multiple of plant.time_step ({period} s vs "
+            f"{s.plant.time_step} s)")
+    _positive("sensors.rate_hz", s.sensors.rate_hz)
+    _positive("sensors.joint_velocity_filter_hz",
+              s.sensors.joint_velocity_filter_hz)
+    if not 2 <= s.sensors.encoder_bits <= 32:
+        raise ThorInputError("sensors.encoder_bits must be in [2, 32], got "
+                             f"{s.sensors.encoder_bits}")
+    for name in ("ahrs_orientation_noise_rad", "ahrs_gyro_noise_rad_s",
+                 "ft_force_noise_n", "ft_torque_noise_nm"):
+        _nonnegative(f"sensors.{name}", getattr(s.sensors, name))
+    if isinstance(s.controller, PostureHold):
+        for f in dc.fields(JointGains):
+            _nonnegative(f"controller.gains.{f.name}",
+                         getattr(s.controller.gains, f.name))
+    if s.push is not None:
+        _nonnegative("push.time_s", s.push.time_s)
+        _nonnegative("push.duration_s", s.push.duration_s)
+        if len(s.push.force_n) != 3:
+            raise ThorInputError("push.force_n must be [x, y, z]")
+    _positive("visualization.publish_period_s",
+              s.visualization.publish_period_s)
+    _positive("metrics.sample_period_s", s.metrics.sample_period_s)
+    _nonnegative("metrics.settle_time_s", s.metrics.settle_time_s)
+    return s
+
+
+def load_scenario(filename=None, *, text=None, overrides=()) -> Scenario:
+    """Loads a scenario file (or YAML text), applies overrides, validates.
+
+    Args:
+        filename: path of a scenario YAML file.
+        text: YAML text instead of a file.
+        overrides: ``"dotted.key=value"`` strings (the CLI's ``--set``).
+
+    Raises:
+        ThorInputError: naming the file, key or value at fault.
+    """
+    if (filename is None) == (text is None):
+        raise ValueError("give exactly one of filename and text")
+    source = str(filename) if filename is not None else "<scenario text>"
+    if filename is not None:
+        text = read_text(filename)
+    scenario = load_typed(Scenario, text=text, source=source)
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ThorInputError(
+                f"--set expects dotted.key=value, got {item!r}")
+        apply_override(scenario, key.strip(), value.strip())
+    return validate(scenario)
+
+
+def save_scenario(scenario: Scenario) -> str:
+    """The scenario as YAML text (Drake's yaml_dump_typed)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    return yaml_dump_typed(scenario)

@@ -1,0 +1,464 @@
+"""The station: THOR, its world, its actuation and its sensors.
+
+``make_station(scenario)`` returns a Diagram named ``"station"``, the robot
+side of every diagram, with the port vocabulary of ARCHITECTURE.md:
+
+.. pydrake_system::
+
+    name: station
+    input_ports:
+    - joint_position_desired      (30, rad)
+    - joint_velocity_desired      (30, rad/s)
+    - joint_torque_feedforward    (30, N m)
+    - joint_stiffness             (30, N m/rad)
+    - joint_damping               (30, N m s/rad)
+    output_ports:
+    - joint_position_measured     (30, rad; 15-bit absolute encoders)
+    - joint_velocity_estimated    (30, rad/s)
+    - joint_torque_estimated      (30, N m)
+    - imu_orientation             (4, quaternion wxyz of the AHRS frame)
+    - imu_angular_velocity        (3, rad/s, in the AHRS frame)
+    - foot_wrench_left            (6, [torque; force], see conventions)
+    - foot_wrench_right           (6)
+    - plant_state_true            (cheat: the plant's [q; v])
+    - contact_results             (cheat: the plant's ContactResults)
+
+All joint vectors are in ``conventions.CONTROLLED_JOINTS`` order.  The cheat
+ports are for metrics, plots and tests only; controllers never read them.
+"""
+
+import contextlib
+import dataclasses
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    ExternallyAppliedSpatialForce,
+    MultibodyPlantConfig,
+)
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from thor_drake import conventions as cv
+from thor_drake import model
+from thor_drake.errors import ThorInputError
+from thor_drake.world.terrain import FootMaterial, add_terrain
+
+NUM = cv.NUM_CONTROLLED
+
+
+class IdealJointImpedance(LeafSystem):
+    """Ideal actuation: the joint impedance law of eq. 2.20 as joint torque.
+
+    Every ``period`` seconds (the 500 Hz bus, Sec. 2.3.2) it computes
+
+        tau = K (q_d - q) + B (qdot_d - qdot) + tau_ff          # (eq. 2.20)
+
+    from the true joint state, clamps it at the effort limits and holds it
+    until the next tick.  A non-finite setpoint entry is rejected: that
+    joint keeps its last torque and the rejection is counted.
+
+    .. pydrake_system::
+
+        name: IdealJointImpedance
+        input_ports:
+        - joint_position_desired
+        - joint_velocity_desired
+        - joint_torque_feedforward
+        - joint_stiffness
+        - joint_damping
+        - plant_state
+        output_ports:
+        - actuation          (the plant's actuation vector)
+        - joint_torque       (30, the applied torques, port order)
+        - rejected_setpoints (1, count of rejected non-finite entries)
+    """
+
+    def __init__(self, *, joint_map: model.JointMap, num_actuators: int,
+                 num_positions: int, num_velocities: int, period: float):
+        super().__init__()
+        self._q = joint_map.q_index
+        self._v = num_positions + joint_map.v_index
+        self._act = joint_map.actuator_index
+        self._limit = joint_map.effort
+        self._num_actuators = num_actuators
+        self._inputs = []
+        for name in ("joint_position_desired", "joint_velocity_desired",
+                     "joint_torque_feedforward", "joint_stiffness",
+                     "joint_damping"):
+            self._inputs.append(self.DeclareVectorInputPort(name, NUM))
+        self._state_port = self.DeclareVectorInputPort(
+            "plant_state", num_positions + num_velocities)
+        self._tau = self.DeclareDiscreteState(NUM)
+        self._rejected = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "actuation", num_actuators, self._calc_actuation,
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareStateOutputPort("joint_torque", self._tau)
+        self.DeclareStateOutputPort("rejected_setpoints", self._rejected)
+
+    def _update(self, context, discrete_state):
+        x = self._state_port.Eval(context)
+        qd, vd, ff, k, b = (p.Eval(context) for p in self._inputs)
+        q = x[self._q]
+        v = x[self._v]
+        tau = k * (qd - q) + b * (vd - v) + ff  # (eq. 2.20)
+        last = context.get_discrete_state(self._tau).get_value()
+        bad = ~np.isfinite(tau)
+        if bad.any():
+            tau = np.where(bad, last, tau)
+            count = context.get_discrete_state(self._rejected).get_value()
+            discrete_state.set_value(self._rejected,
+                                     count + np.count_nonzero(bad))
+        discrete_state.set_value(self._tau,
+                                 np.clip(tau, -self._limit, self._limit))
+
+    def _calc_actuation(self, context, output):
+        u = np.zeros(self._num_actuators)
+        u[self._act] = context.get_discrete_state(self._tau).get_value()
+        output.SetFromVector(u)
+
+
+class StationSensors(LeafSystem):
+    """Joint encoders, AHRS and foot F/T sensors, sampled at ``period``.
+
+    - Joint encoders: absolute, ``encoder_bits`` per turn (quantized q);
+      the velocity estimate is their first difference through a first-order
+      low-pass filter (Sec. 3.6.2's encoder-derivative option).
+    - AHRS on the pelvis: orientation (quaternion wxyz, perturbed by a small
+      random rotation) and body-frame angular velocity plus white noise.
+    - Foot F/T: the reaction wrench in the ``*_foot_ft`` weld, negated so it
+      is the wrench of the ground side on the foot (conventions), plus white
+      noise.
+    Noise comes from the ``noise`` input (18 standard normal samples per
+    tick: a Drake RandomSource, seeded through the Context); it is scaled
+    here.
+    """
+
+    def __init__(self, *, plant, joint_map: model.JointMap, period: float,
+                 encoder_bits: int, velocity_filter_hz: float,
+                 noise_scales: np.ndarray):
+        super().__init__()
+        self._nq = plant.num_positions()
+        self._q = joint_map.q_index
+        self._res = 2 * np.pi / (2 ** encoder_bits)
+        self._period = period
+        self._alpha = float(np.exp(-2 * np.pi * velocity_filter_hz * period))
+        self._scales = np.asarray(noise_scales, dtype=float)
+        self._ft_index = [int(plant.GetJointByName(
+            cv.FT_WELD_JOINTS[f]).index()) for f in cv.FEET]
+        pelvis = plant.GetBodyByName(cv.PELVIS_BODY)
+        if not pelvis.is_floating_base_body():
+            raise ThorInputError("the station needs the floating-base model")
+        self._quat = pelvis.floating_positions_start()
+        self._omega = self._nq + pelvis.floating_velocities_start_in_v()
+        self._state_port = self.DeclareVectorInputPort(
+            "plant_state", plant.num_multibody_states())
+        self._reaction_port = self.DeclareAbstractInputPort(
+            "reaction_forces",
+            AbstractValue.Make([SpatialForce()] * plant.num_joints()))
+        self._torque_port = self.DeclareVectorInputPort("joint_torque", NUM)
+        self._noise_port = self.DeclareVectorInputPort("noise", 18)
+        self._qm = self.DeclareDiscreteState(NUM)
+        self._vm = self.DeclareDiscreteState(NUM)
+        self._tm = self.DeclareDiscreteState(NUM)
+        self._imu_q = self.DeclareDiscreteState(np.array([1.0, 0, 0, 0]))
+        self._imu_w = self.DeclareDiscreteState(3)
+        self._ft = [self.DeclareDiscreteState(6) for _ in cv.FEET]
+        self._initialized = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareStateOutputPort("joint_position_measured", self._qm)
+        self.DeclareStateOutputPort("joint_velocity_estimated", self._vm)
+        self.DeclareStateOutputPort("joint_torque_estimated", self._tm)
+        self.DeclareStateOutputPort("imu_orientation", self._imu_q)
+        self.DeclareStateOutputPort("imu_angular_velocity", self._imu_w)
+        self.DeclareStateOutputPort("foot_wrench_left", self._ft[0])
+        self.DeclareStateOutputPort("foot_wrench_right", self._ft[1])
+
+    def _update(self, context, ds):
+        x = self._state_port.Eval(context)
+        n = self._noise_port.Eval(context) * self._scales
+        qm = np.round(x[self._q] / self._res) * self._res
+        first = context.get_discrete_state(self._initialized).get_value()[0]
+        if first == 0.0:
+            vm = np.zeros(NUM)
+        else:
+            prev = context.get_discrete_state(self._qm).get_value()
+            vf = context.get_discrete_state(self._vm).get_value()
+            vm = self._alpha * vf + (1 - self._alpha) * (qm - prev) / \
+                self._period
+        ds.set_value(self._initialized, [1.0])
+        ds.set_value(self._qm, qm)
+        ds.set_value(self._vm, vm)
+        ds.set_value(self._tm, self._torque_port.Eval(context))
+        quat = x[self._quat:self._quat + 4]
+        quat = quat / np.linalg.norm(quat)
+        R = _quat_to_rot(quat)
+        w_body = R.T @ x[self._omega:self._omega + 3]
+        ds.set_value(self._imu_q, _quat_mul(quat, _small_quat(n[0:3])))
+        ds.set_value(self._imu_w, w_body + n[3:6])
+        forces = self._reaction_port.Eval(context)
+        for k, idx in enumerate(self._ft_index):
+            F = forces[idx]  # F_CJc_Jc: on the sole, at the sensor frame
+            wrench = -np.concatenate([F.rotational(), F.translational()])
+            ds.set_value(self._ft[k], wrench + n[6 + 6 * k:12 + 6 * k])
+
+
+def _quat_to_rot(q):
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _quat_mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def _small_quat(rotvec):
+    angle = np.linalg.norm(rotvec)
+    if angle < 1e-12:
+        return np.array([1.0, 0, 0, 0])
+    axis = rotvec / angle
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+
+
+class PushForce(LeafSystem):
+    """A constant world-frame force on a body's origin during a time window.
+
+    Output ``spatial_forces``: list of ExternallyAppliedSpatialForce for
+    the plant's ``applied_spatial_force`` input.
+    """
+
+    def __init__(self, *, body_index, time_s, duration_s, force_n):
+        super().__init__()
+        self._body = body_index
+        self._t0, self._t1 = time_s, time_s + duration_s
+        self._force = np.asarray(force_n, dtype=float)
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc)
+
+    def _calc(self, context, output):
+        f = ExternallyAppliedSpatialForce()
+        f.body_index = self._body
+        f.p_BoBq_B = np.zeros(3)
+        t = context.get_time()
+        on = self._t0 <= t < self._t1
+        f.F_Bq_W = SpatialForce(np.zeros(3),
+                                self._force if on else np.zeros(3))
+        output.set_value([f])
+
+
+class ContactMonitor(LeafSystem):
+    """Contact summary for metrics (a cheat: uses the true contacts).
+
+    Output ``contact_summary`` (6): [total vertical contact force on THOR
+    (N), 1 if any non-foot THOR body touches anything else else 0, pelvis
+    height (m), number of THOR contacts, left-foot fz, right-foot fz].
+    """
+
+    def __init__(self, *, plant, robot_instance, inspector):
+        super().__init__()
+        self._plant = plant
+        self._inspector = inspector
+        self._robot = {int(b) for b in plant.GetBodyIndices(robot_instance)}
+        self._feet = {int(plant.GetBodyByName(cv.SOLE_BODIES[f]).index()):
+                      k for k, f in enumerate(cv.FEET)}
+        pelvis = plant.GetBodyByName(cv.PELVIS_BODY)
+        self._pelvis_z = pelvis.floating_positions_start() + 6
+        self._contacts = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(_empty_contact_results()))
+        self._state = self.DeclareVectorInputPort(
+            "plant_state", plant.num_multibody_states())
+        self.DeclareVectorOutputPort("contact_summary", 6, self._calc)
+
+    def _body_of_geometry(self, gid):
+        return int(self._plant.GetBodyFromFrameId(
+            self._inspector.GetFrameId(gid)).index())
+
+    def _calc(self, context, output):
+        results = self._contacts.Eval(context)
+        fz = 0.0
+        foot_fz = [0.0, 0.0]
+        non_foot = 0.0
+        count = 0
+        pairs = []
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            pairs.append((int(info.bodyA_index()), int(info.bodyB_index()),
+                          info.contact_force()))
+        if results.num_hydroelastic_contacts():
+            for i in range(results.num_hydroelastic_contacts()):
+                info = results.hydroelastic_contact_info(i)
+                s = info.contact_surface()
+                a = self._body_of_geometry(s.id_M())
+                b = self._body_of_geometry(s.id_N())
+                # F_Ac_W is the force on body A (geometry M).
+                pairs.append((b, a, info.F_Ac_W().translational()))
+        for a, b, f_on_b in pairs:
+            a_robot, b_robot = a in self._robot, b in self._robot
+            if a_robot == b_robot:
+                continue
+            body = b if b_robot else a
+            f = f_on_b if b_robot else -f_on_b
+            count += 1
+            fz += f[2]
+            if body in self._feet:
+                foot_fz[self._feet[body]] += f[2]
+            else:
+                non_foot = 1.0
+        z = self._state.Eval(context)[self._pelvis_z]
+        output.SetFromVector([fz, non_foot, z, count, *foot_fz])
+
+
+def _empty_contact_results():
+    from pydrake.multibody.plant import ContactResults
+
+    return ContactResults()
+
+
+@contextlib.contextmanager
+def quiet_drake_warnings():
+    """Silences Drake's log warnings inside the block.
+
+    Creating a context of a plant with a half-space makes Drake warn that
+    rigid half spaces take no part in deformable contact; THOR's world has
+    no deformable body, so the warning is noise for users.
+    """
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+@dataclass
+class StationInfo:
+    """Handles a caller needs after building the station."""
+    plant: object
+    scene_graph: object
+    robot_instance: object
+    joint_map: model.JointMap
+    terrain: object
+    impedance: IdealJointImpedance
+    sensors: StationSensors
+
+
+def make_station(scenario, builder=None):
+    """Builds the station diagram for ``scenario``.
+
+    Returns:
+        (station Diagram, StationInfo).  The Diagram is named "station".
+    """
+    from pydrake.systems.primitives import RandomSource
+    from pydrake.common import RandomDistribution
+
+    if not hasattr(scenario.actuation, "bus_rate_hz"):
+        raise ThorInputError(
+            f"actuation {type(scenario.actuation).__name__} is not "
+            "available yet")
+    b = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
+        time_step=scenario.plant.time_step,
+        contact_model=scenario.plant.contact_model,
+        discrete_contact_approximation=(
+            scenario.plant.discrete_contact_approximation)), b)
+    plant.set_name("plant")
+    robot = model.add_thor(plant, "sim")
+    foot = FootMaterial()
+    model.set_foot_contact_material(plant, scene_graph, robot,
+                                    dataclasses.asdict(foot))
+    terrain = add_terrain(plant, scene_graph, scenario.terrain,
+                          random_seed=scenario.random_seed, foot=foot)
+    model.filter_self_collisions(plant, scene_graph, robot)
+    plant.Finalize()
+    jm = model.JointMap.make(plant, model_instance=robot)
+
+    period = 1.0 / scenario.actuation.bus_rate_hz
+    imp = b.AddSystem(IdealJointImpedance(
+        joint_map=jm, num_actuators=plant.num_actuators(),
+        num_positions=plant.num_positions(),
+        num_velocities=plant.num_velocities(), period=period))
+    imp.set_name("joint_impedance")
+    b.Connect(plant.get_state_output_port(), imp.GetInputPort("plant_state"))
+    b.Connect(imp.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    # Hands: the plant's PD holds them at zero.
+    b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(
+        2 * plant.num_actuated_dofs(robot)))).get_output_port(),
+        plant.get_desired_state_input_port(robot))
+
+    sc = scenario.sensors
+    scales = np.concatenate([
+        np.full(3, sc.ahrs_orientation_noise_rad),
+        np.full(3, sc.ahrs_gyro_noise_rad_s),
+        np.tile(np.concatenate([np.full(3, sc.ft_torque_noise_nm),
+                                np.full(3, sc.ft_force_noise_n)]), 2)])
+    sensor_period = 1.0 / sc.rate_hz
+    sensors = b.AddSystem(StationSensors(
+        plant=plant, joint_map=jm, period=sensor_period,
+        encoder_bits=sc.encoder_bits,
+        velocity_filter_hz=sc.joint_velocity_filter_hz,
+        noise_scales=scales if sc.noise else np.zeros(18)))
+    sensors.set_name("sensors")
+    b.Connect(plant.get_state_output_port(),
+              sensors.GetInputPort("plant_state"))
+    b.Connect(plant.get_reaction_forces_output_port(),
+              sensors.GetInputPort("reaction_forces"))
+    b.Connect(imp.GetOutputPort("joint_torque"),
+              sensors.GetInputPort("joint_torque"))
+    if sc.noise:
+        noise = b.AddSystem(RandomSource(RandomDistribution.kGaussian, 18,
+                                         sensor_period))
+        noise.set_name("sensor_noise")
+        b.Connect(noise.get_output_port(), sensors.GetInputPort("noise"))
+    else:
+        b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(18)))
+                  .get_output_port(), sensors.GetInputPort("noise"))
+
+    if scenario.push is not None:
+        p = scenario.push
+        if not plant.HasBodyNamed(p.body, robot):
+            raise ThorInputError(f"push.body: THOR has no body {p.body!r}")
+        push = b.AddSystem(PushForce(
+            body_index=plant.GetBodyByName(p.body, robot).index(),
+            time_s=p.time_s, duration_s=p.duration_s, force_n=p.force_n))
+        push.set_name("push")
+        b.Connect(push.get_output_port(),
+                  plant.get_applied_spatial_force_input_port())
+
+    for name in ("joint_position_desired", "joint_velocity_desired",
+                 "joint_torque_feedforward", "joint_stiffness",
+                 "joint_damping"):
+        b.ExportInput(imp.GetInputPort(name), name)
+    for name in ("joint_position_measured", "joint_velocity_estimated",
+                 "joint_torque_estimated", "imu_orientation",
+                 "imu_angular_velocity", "foot_wrench_left",
+                 "foot_wrench_right"):
+        b.ExportOutput(sensors.GetOutputPort(name), name)
+    b.ExportOutput(plant.get_state_output_port(), "plant_state_true")
+    b.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    b.ExportOutput(imp.GetOutputPort("rejected_setpoints"),
+                   "rejected_setpoints")
+    b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    station = b.Build()
+    station.set_name("station")
+    info = StationInfo(plant=plant, scene_graph=scene_graph,
+                       robot_instance=robot, joint_map=jm, terrain=terrain,
+                       impedance=imp, sensors=sensors)
+    return station, info
