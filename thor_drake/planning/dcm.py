@@ -367,8 +367,6 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
                               xi_dot_rev[:N + 1], h, q=cfg.mpc_q,
                               r=cfg.mpc_r, f=cfg.mpc_f)
         dcm[:N + 1], dcm_dot[:N + 1], vrp_out[:N + 1] = xm, xdm, ym
-    else:
-        dcm[0] = xi0
 
     # 5. CoM by forward integration of eq. 4.7.
     if initial_com is not None:
