@@ -1,0 +1,161 @@
+"""Scenario files: every file in diagrams/ loads, builds and steps; bad input
+gets a one-line error naming the problem, exit code 2, and no output files."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from thor_drake import cli
+from thor_drake import scenario as mut
+from thor_drake.errors import ThorInputError
+
+REPO = Path(__file__).resolve().parent.parent
+SCENARIOS = sorted(p for p in (REPO / "diagrams").glob("*.yaml"))
+
+
+def test_there_are_scenarios():
+    assert (REPO / "diagrams" / "stand.yaml") in SCENARIOS
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
+def test_every_scenario_loads_builds_and_steps(path):
+    """Smoke test (the Drake hardware_sim ladder): load, build, simulate
+    0.0625 s; the diagram names the station's subsystems."""
+    from thor_drake.run import run
+
+    scenario = mut.load_scenario(path)
+    result = run(scenario=scenario, duration=0.0625)
+    assert result.metrics["sim_time_s"] == pytest.approx(0.0625)
+    graphviz = result.built.diagram.GetGraphvizString()
+    for name in ("station", "plant", "sensors"):
+        assert name in graphviz
+
+
+def test_defaults_round_trip_through_yaml():
+    """The schema's defaults dump to YAML and load back unchanged."""
+    text = mut.save_scenario(mut.Scenario())
+    assert mut.load_scenario(text=text) == mut.Scenario()
+
+
+def test_overrides_are_type_checked_and_applied():
+    s = mut.load_scenario(REPO / "diagrams" / "stand.yaml",
+                          overrides=["plant.time_step=0.002",
+                                     "actuation.bus_rate_hz=250",
+                                     "initial.xy_m=[0.5, 0.25]",
+                                     "terrain=!Grass {}",
+                                     "push={time_s: 2.0, force_n: [1, 2, 3]}"])
+    assert s.plant.time_step == 0.002
+    assert s.actuation.bus_rate_hz == 250.0
+    assert s.initial.xy_m == [0.5, 0.25]
+    assert type(s.terrain).__name__ == "Grass"
+    assert s.push.time_s == 2.0 and s.push.force_n == [1.0, 2.0, 3.0]
+    assert s.push.body == "torso"
+
+
+@pytest.mark.parametrize("override, message", [
+    ("plant.time_stepp=1", "unknown key 'plant.time_stepp'"),
+    ("plant.time_step=abc", "plant.time_step: expected a number"),
+    ("random_seed=1.5", "random_seed: expected an integer"),
+    ("simulation_duration=-1", "simulation_duration must be >= 0"),
+    ("terrain=!Lava {}", "unknown type !Lava"),
+    ("noequals", "dotted.key=value"),
+    ("push.time_s=1", "'push' is not set"),
+])
+def test_bad_overrides(override, message):
+    with pytest.raises(ThorInputError, match=message):
+        mut.load_scenario(REPO / "diagrams" / "stand.yaml",
+                          overrides=[override])
+
+
+BAD_FILES = {
+    "malformed": ("plant: {time_step: [0.001\n", "malformed YAML"),
+    "unknown_key": ("plant:\n  time_stepp: 0.001\n",
+                    "unknown key 'plant.time_stepp'"),
+    "wrong_type": ("simulation_duration: soon\n",
+                   "simulation_duration: expected a number"),
+    "negative_duration": ("simulation_duration: -2.0\n",
+                          "simulation_duration must be >= 0"),
+    "negative_friction": ("terrain: !Cement {friction: -0.5}\n",
+                          "friction"),
+    "nan": ("simulation_duration: .nan\n", "must be finite"),
+    "not_a_mapping": ("- 1\n- 2\n", "expected a mapping"),
+    "bad_rate": ("actuation: {bus_rate_hz: 333.0}\n", "whole multiple"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_bad_scenario_files_exit_2_with_one_line_and_no_outputs(
+        case, tmp_path, capsys):
+    text, message = BAD_FILES[case]
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    record, metrics = tmp_path / "out.html", tmp_path / "m.json"
+    code = cli.main(["run", str(path), "--record", str(record),
+                     "--metrics", str(metrics)])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INPUT_ERROR
+    assert message in err
+    assert err.startswith("thor-drake: error: ")
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+    assert not record.exists() and not metrics.exists()
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def test_missing_file(capsys, tmp_path):
+    code = cli.main(["run", str(tmp_path / "nope.yaml")])
+    assert code == 2
+    assert "file not found" in capsys.readouterr().err
+
+
+def test_unwritable_output_fails_before_simulating(capsys, tmp_path):
+    code = cli.main(["run", str(REPO / "diagrams" / "stand.yaml"),
+                     "--metrics", str(tmp_path / "missing_dir" / "m.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and "does not exist" in err
+
+
+def test_negative_duration_flag(capsys):
+    code = cli.main(["run", str(REPO / "diagrams" / "stand.yaml"),
+                     "--duration", "-1"])
+    assert code == 2 and "--duration" in capsys.readouterr().err
+
+
+def _inlined_animations(html: str) -> int:
+    """Counts the inlined Meshcat commands that carry an animation: the
+    static page embeds each command as base64 msgpack (PYDRAKE_NOTES sec. 1)
+    and has none without PublishRecording()."""
+    import base64
+    import re
+
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,'
+                       r'([A-Za-z0-9+/=]+)"\)', html)
+    return sum(b"set_animation" in base64.b64decode(b) for b in blobs)
+
+
+def test_run_writes_recording_and_metrics(tmp_path, capsys):
+    """The README's main job, shortened: both files written, whole."""
+    record, metrics = tmp_path / "out.html", tmp_path / "m.json"
+    code = cli.main(["run", str(REPO / "diagrams" / "stand.yaml"),
+                     "--duration", "0.5", "--record", str(record),
+                     "--metrics", str(metrics)])
+    assert code == 0
+    data = json.loads(metrics.read_text())
+    for key in ("sim_time_s", "wall_time_s", "real_time_factor", "fell"):
+        assert key in data
+    assert data["sim_time_s"] == pytest.approx(0.5)
+    html = record.read_text()
+    assert html.rstrip().endswith("</html>")
+    assert _inlined_animations(html) == 1
+    assert json.loads(capsys.readouterr().out)["sim_time_s"] == \
+        pytest.approx(0.5)
+
+
+def test_schema_reference_is_current():
+    """docs/scenarios.md is generated from the dataclasses: regenerate it
+    with `python -m thor_drake.schema_doc > docs/scenarios.md`."""
+    from thor_drake import schema_doc
+
+    assert (REPO / "docs" / "scenarios.md").read_text() == \
+        schema_doc.render()
