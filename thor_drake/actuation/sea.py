@@ -107,6 +107,14 @@ class SeaConfig:
             2048-line quadrature encoder x4).
         ball_screw_pitch, pulley_ratio: gamma [m], b, eq. 2.12 / Table 2.2.
         encoder_offset: C [m] of eq. 2.12: theta = 2 pi b (l_M - C) / gamma.
+        discretisation: motor-side integrator with F and l(q) held over the
+            step.  "symplectic_euler" (default): velocity first, position
+            with the new velocity; coupled to a joint load integrated the
+            same way the whole system is symplectic Euler, so energy stays
+            bounded (0.2 % over 5 s in tests/test_sea.py).  "zoh": exact
+            zero-order hold of the motor side alone; as a staggered scheme
+            it dissipates (79 % of a pendulum swing's energy in 5 s), so it
+            is kept only for comparison.
     """
 
     num_actuators: int = NUM_LEG_SEAS
@@ -131,6 +139,7 @@ class SeaConfig:
     pulley_ratio: float = PULLEY_RATIO
     encoder_offset: float = 0.0
     seed: int = 0
+    discretisation: str = "symplectic_euler"
 
     @property
     def time_step(self) -> float:
@@ -178,6 +187,10 @@ class SeaConfig:
         if self.coulomb_friction > self.static_friction:
             raise ThorInputError(
                 "SeaConfig.coulomb_friction must not exceed static_friction")
+        if self.discretisation not in ("zoh", "symplectic_euler"):
+            raise ThorInputError(
+                "SeaConfig.discretisation must be 'zoh' or "
+                f"'symplectic_euler', got {self.discretisation!r}")
         if not (isinstance(self.adc_bits, int) and self.adc_bits >= 1):
             raise ThorInputError("SeaConfig.adc_bits must be a positive int")
         if not (isinstance(self.encoder_counts_per_rev, int)
@@ -379,11 +392,22 @@ def _geometry_torques(geometry, q, f):
 
 
 def zoh_matrices(cfg: SeaConfig):
-    """Exact ZOH discretisation of x = [l_M, ldot_M] with inputs [F, l]:
-    xdot = [[0, 1], [-k_S/M, -b_M/M]] x + [[0, 0], [1/M, k_S/M]] u."""
+    """Discrete (Ad, Bd) of x = [l_M, ldot_M] with held inputs u = [F, l]:
+    xdot = [[0, 1], [-k_S/M, -b_M/M]] x + [[0, 0], [1/M, k_S/M]] u.
+
+    ``cfg.discretisation`` "zoh": exact zero-order hold (expm);
+    "symplectic_euler": v+ = v + dt a(x, u), l_M+ = l_M + dt v+.
+    """
     import scipy.linalg
 
     m, k, b = cfg.mass, cfg.spring_stiffness, cfg.damping
+    if cfg.discretisation == "symplectic_euler":
+        dt = cfg.time_step
+        Ad = np.array([[1 - dt ** 2 * k / m, dt * (1 - dt * b / m)],
+                       [-dt * k / m, 1 - dt * b / m]])
+        Bd = np.array([[dt ** 2 / m, dt ** 2 * k / m],
+                       [dt / m, dt * k / m]])
+        return Ad, Bd
     A = np.array([[0.0, 1.0], [-k / m, -b / m]])
     B = np.array([[0.0, 0.0], [1.0 / m, k / m]])
     aug = np.zeros((4, 4))
@@ -447,8 +471,10 @@ def SeaBank_(T):
             self._geometry = geometry
             self._n = n
             self._Ad, self._Bd = zoh_matrices(config)
-            nx = 2 * n + (1 if config.noise_enabled else 0)
-            self._xd_index = self.DeclareDiscreteState(nx)
+            # Default state: spring unloaded at q = 0, motor at rest.
+            x0 = self.initial_state(np.zeros(n), 0.0)
+            self._xd_index = self.DeclareDiscreteState(
+                BasicVector_[T](np.asarray(x0, dtype=float).tolist()))
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=config.time_step, offset_sec=0.0,
                 update=self._update)
@@ -539,9 +565,9 @@ def SeaBank_(T):
 
         # -- dynamics ------------------------------------------------------
         def _update(self, context, discrete_state):
-            """Exact zero-order-hold step of M lddot_M = F - k_S (l_M - l)
-            - b_M ldot_M with the motor force F = k_f i (+ friction) and the
-            joint-side length l(q) held over the step."""
+            """One step of M lddot_M = F - k_S (l_M - l) - b_M ldot_M with
+            the motor force F = k_f i (+ friction) and the joint-side length
+            l(q) held over the step (``SeaConfig.discretisation``)."""
             cfg = self._config
             n = self._n
             x = self._x(context)

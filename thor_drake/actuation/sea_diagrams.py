@@ -281,7 +281,14 @@ def make_locked_pair(mechanism, q0=(0.0, 0.0), bank_config=None,
                                 "torque_true": bank.GetOutputPort(
                                     "joint_torque")}, log_period)
     d = b.Build()
-    return d, {"bank": bank, "controller": ctl, "logs": logs, "J": J}
+
+    def setup(diagram, context):
+        """Spring unloaded at q0 (the default state assumes q = 0)."""
+        bank.set_initial_state(bank.GetMyMutableContextFromRoot(context),
+                               geom.q0, 0.0)
+
+    return d, {"bank": bank, "controller": ctl, "logs": logs, "J": J,
+               "setup": setup}
 
 
 # --------------------------------------------------------------------------
@@ -307,9 +314,10 @@ def analytic_closed_loop(f_hz, bank_config=None, controller_config=None,
     """f/f_d of Fig. 2.7 with the linear plant (2.16), PID (2.17), notch
     (2.18), DOB (2.19).  Returns (T, L) with L the loop gain P N C.
 
-    discrete=True uses the plant discretised exactly (zero-order hold of
-    the continuous 2.16, via scipy) and the controller's Tustin filters and
-    forward-Euler integrator, composed as transfer functions at
+    discrete=True uses the plant with the bank's discretisation (the
+    symplectic-Euler difference equation, or the exact zero-order hold of
+    2.16 via scipy) and the controller's Tustin filters and forward-Euler
+    integrator, composed as transfer functions at
     z = exp(j w dt):
         i = N (f_d/k_f + C e) - d_hat,  d_hat = (Q_d/P_n) f - Q_d z^-1 i
         T = P N (1/k_f + C) / (1 - Q_d z^-1 + P N C + P Q_d/P_n).
@@ -345,9 +353,17 @@ def analytic_closed_loop(f_hz, bank_config=None, controller_config=None,
     else:
         dt = bcfg.time_step
         z = np.exp(1j * 2 * math.pi * f_hz * dt)
-        bz, az, _ = scipy.signal.cont2discrete(
-            (plant_num, plant_den), dt, method="zoh")
-        P = _tf_eval(np.ravel(bz), np.ravel(az), z)
+        if bcfg.discretisation == "zoh":
+            bz, az, _ = scipy.signal.cont2discrete(
+                (plant_num, plant_den), dt, method="zoh")
+            P = _tf_eval(np.ravel(bz), np.ravel(az), z)
+        else:
+            # Symplectic Euler written as the central difference
+            # y+ - 2y + y- = dt^2/M (F - k y) - dt b/M (y - y-), f = k y:
+            m, k, bm = bcfg.mass, bcfg.spring_stiffness, bcfg.damping
+            P = _tf_eval([0.0, k * bcfg.k_f * dt ** 2 / m],
+                         [1.0, -2 + dt ** 2 * k / m + dt * bm / m,
+                          1 - dt * bm / m], z)
         filt = controller_filters(ccfg)
         D = _tf_eval(*filt["deriv"], z)
         integ = ccfg.ki * dt * z ** -1 / (1 - z ** -1)  # forward Euler
@@ -381,8 +397,8 @@ def run_experiment(diagram, input_name, u, rate_hz, outputs, log_rate_hz,
     Simulator over the signal.
 
     Args:
-        setup: optional ``setup(diagram, context)`` called on the inner
-            diagram's context before simulating (initial states).
+        setup: optional ``setup(diagram, root_context)`` called before
+            simulating (initial states; use GetMyMutableContextFromRoot).
         fixed: dict of other exported inputs to fix, name -> value.
 
     Returns dict: "t" (log times) and one array (samples x size) per output,
@@ -416,7 +432,7 @@ def run_experiment(diagram, input_name, u, rate_hz, outputs, log_rate_hz,
     for name, value in (fixed or {}).items():
         inner.GetInputPort(name).FixValue(inner_ctx, np.asarray(value, float))
     if setup is not None:
-        setup(inner, inner_ctx)
+        setup(inner, ctx)
     sim = Simulator(outer, ctx)
     sim.Initialize()
     sim.AdvanceTo(t[-1])
