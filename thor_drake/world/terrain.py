@@ -1,0 +1,865 @@
+"""Terrain library: the grounds THOR stands and walks on in simulation.
+
+One plain dataclass per terrain kind (loadable from YAML with
+``pydrake.common.yaml.yaml_load_typed`` as the tagged union
+:data:`TerrainConfig`, e.g. ``terrain: !Grass {point_stiffness: 2.0e+4}``),
+:func:`validate_terrain` to check a config, and :func:`add_terrain` to
+register the terrain's collision and visual geometry with a
+``MultibodyPlant`` before ``Finalize()``.
+
+Contact model
+    The plant is expected to run discrete SAP (time_step 1e-3) with
+    ``contact_model="point"``; THOR's feet are 4 radius-0.01 m spheres per
+    sole.  Every terrain therefore expresses its compliance with
+    point-contact material properties, registered fresh on each geometry:
+
+    - ``point_stiffness`` k [N/m], *per contact point*.  With 8 foot
+      spheres in double support a 60 kg robot sinks m g / (8 k).
+    - ``relaxation_time`` tau [s]: the linear Kelvin-Voigt dissipation used
+      by ``discrete_contact_approximation="sap"`` (fn = k (x + tau xdot)).
+    - ``hunt_crossley_dissipation`` d [s/m]: used instead of tau by the
+      "lagged" and "similar" approximations (fn = k x (1 + d xdot)).
+    - ``friction``: Coulomb coefficient, static = dynamic (SAP uses only the
+      dynamic one).
+
+    Drake combines the two geometries of a contact pair (foot sphere and
+    terrain) as: k = k_f k_t / (k_f + k_t) (springs in series),
+    tau = tau_f + tau_t (a geometry without tau counts as 0.1 s!),
+    d = (k_t d_f + k_f d_t) / (k_f + k_t), mu = 2 mu_f mu_t / (mu_f + mu_t).
+    So the configured values are the *terrain material's*, and equal the
+    pair's only when the foot is much stiffer, has tau = 0 and the same
+    friction.  Pass ``foot=FootMaterial(...)`` to :func:`add_terrain` and
+    the terrain's material is solved so that the *pair* (foot, terrain) has
+    exactly the configured values.
+
+Geometry
+    All fixed terrain geometry is registered on the world body (anchored in
+    SceneGraph, so it costs nothing per time step), with names prefixed
+    ``terrain_``; contact results thus name the body ``world`` for any
+    ground contact.  (Geometry on a body *welded* to the world is not
+    anchored: with 1600 gravel stones that made registration quadratic,
+    10 s, and each step 20x slower.)  The balance board is the
+    separate body ``balance_board`` on the revolute joint
+    ``balance_board_hinge`` (parent: world).  HalfSpaces are not drawn in
+    Meshcat, so each ground also gets a thin visual box whose top face is
+    the ground surface.
+
+Randomness
+    Gravel is the only random terrain.  Its layout is a pure function of
+    ``random_seed`` (numpy ``default_rng``): it is model structure, fixed
+    before Finalize, not context state.
+"""
+
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from thor_drake.errors import ThorInputError
+
+#: Name of the model instance holding the terrain's moving bodies.
+TERRAIN_MODEL_INSTANCE = "terrain"
+#: Prefix of every terrain geometry name (all on the world body).
+GEOMETRY_PREFIX = "terrain_"
+#: Balance board body and hinge joint names.
+BALANCE_BOARD_BODY = "balance_board"
+BALANCE_BOARD_JOINT = "balance_board_hinge"
+#: Half-extent [m] of the thin visual box drawn for a HalfSpace ground.
+GROUND_VISUAL_HALF_EXTENT = 10.0
+#: Thickness [m] of that visual box (its top face is the ground surface).
+GROUND_VISUAL_THICKNESS = 0.02
+#: Size [m] of the box ground used under Gravel, CinderBlocks and Steps.
+GROUND_BOX_SIZE = (20.0, 20.0, 1.0)
+
+
+# --------------------------------------------------------------------------
+# Config dataclasses.
+# --------------------------------------------------------------------------
+
+@dataclass
+class Cement:
+    """Flat, stiff ground at z = 0 (the lab floor; Fig. 2.16, 3.8).
+
+    Args:
+        friction: Coulomb coefficient [-] (rubber sole on concrete, 0.8).
+        point_stiffness: Per-contact-point stiffness [N/m].  1e7 gives
+            m g / (8 k) = 7 um sinkage for 60 kg on 8 spheres: rigid for
+            control purposes, yet soft enough for SAP to resolve without
+            near-rigid regularisation at dt = 1e-3.
+        relaxation_time: Kelvin-Voigt dissipation time [s] (SAP), 2e-3:
+            about the critical value 2 / omega for omega = sqrt(8 k / m).
+        hunt_crossley_dissipation: [s/m] (lagged/similar), 10: impacts at
+            >= 0.15 m/s are essentially plastic (d v >= 1.5).
+    """
+
+    friction: float = 0.8
+    point_stiffness: float = 1.0e7
+    relaxation_time: float = 2.0e-3
+    hunt_crossley_dissipation: float = 10.0
+
+
+@dataclass
+class Grass:
+    """Flat, compliant, lossy ground at z = 0 (unloaded surface; Fig. 3.8).
+
+    Args:
+        friction: Coulomb coefficient [-] (shoe on dry turf, 0.6).
+        point_stiffness: Per-contact-point stiffness [N/m].  1e4 sinks a
+            60 kg robot by 7.4 mm in double support (8 spheres) and 14.7 mm
+            in single support (4 spheres): the "deflects significantly under
+            load" of Sec. 3.7.2 at centimetre scale.  The 2e4-5e4 range first
+            suggested gives only 1.5-3.7 mm in double support.
+        relaxation_time: [s] (SAP), 0.04: damping ratio about 0.7 for the
+            60 kg double-support mode (zeta = tau sqrt(8 k / m) / 2).
+        hunt_crossley_dissipation: [s/m] (lagged/similar), 5: the same
+            damping ratio about 0.7 (linearised c = d m g).
+    """
+
+    friction: float = 0.6
+    point_stiffness: float = 1.0e4
+    relaxation_time: float = 0.04
+    hunt_crossley_dissipation: float = 5.0
+
+
+@dataclass
+class Gravel:
+    """Randomly tilted small stones fixed on stiff ground (Fig. 3.8).
+
+    Stones are boxes welded to the world, half-buried (centre at z = 0),
+    so the surface is uneven at the scale of the foot spheres; loose
+    (free-body) stones are not modelled.  Outside the patch the ground is
+    flat at z = 0.  The layout is drawn from ``random_seed`` given to
+    :func:`add_terrain`.
+
+    Args:
+        center_xy: Patch centre [m] in world x, y.
+        size_xy: Patch size [m] along world x, y (2 x 1 m: a stance plus a
+            few steps).
+        num_pieces: Number of stones [-].  800 gives a summed footprint of
+            about half the default patch, so foot spheres land on stones,
+            between stones and on stone edges alike.  Build cost grows
+            quadratically (SceneGraph filters anchored pairs): about 1 s
+            for 800 stones, 4 s for 1600; the per-step cost does not grow.
+        piece_size_min: Smallest stone edge [m] (each of the 3 edges is
+            drawn uniformly in [min, max]).  2-5 cm: coarse gravel, the
+            scale of a foot sphere (1 cm radius).
+        piece_size_max: Largest stone edge [m].
+        max_tilt_deg: Bound on each stone's tilt [deg] (angle between its
+            z axis and world z), drawn uniformly in [0, bound] about a
+            uniformly random horizontal axis; yaw is uniform.
+        friction: Coulomb coefficient [-] (rubber on rock, 0.7).
+        point_stiffness: [N/m] per contact point, stones and ground (stiff).
+        relaxation_time: [s] (SAP).
+        hunt_crossley_dissipation: [s/m] (lagged/similar).
+    """
+
+    center_xy: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    size_xy: list[float] = field(default_factory=lambda: [2.0, 1.0])
+    num_pieces: int = 800
+    piece_size_min: float = 0.02
+    piece_size_max: float = 0.05
+    max_tilt_deg: float = 20.0
+    friction: float = 0.7
+    point_stiffness: float = 1.0e7
+    relaxation_time: float = 2.0e-3
+    hunt_crossley_dissipation: float = 10.0
+
+
+@dataclass
+class Block:
+    """One cinder block (a box standing on the ground).
+
+    Args:
+        center_xy: Centre of the block's footprint [m], world x, y.
+        size_xy: Footprint [m] along the block's own x, y (0.4 x 0.4: two
+            0.39 x 0.19 m blocks side by side, room for a 0.25 x 0.14 foot).
+        height: Height of the top surface above the ground [m] (> 0).
+            0.075 and 0.15 m are the block heights of Fig. 4.7.
+        yaw_deg: Rotation of the block about world z [deg].
+    """
+
+    center_xy: list[float] = field(default_factory=lambda: [0.5, 0.0])
+    size_xy: list[float] = field(default_factory=lambda: [0.4, 0.4])
+    height: float = 0.075
+    yaw_deg: float = 0.0
+
+
+def _default_blocks() -> list[Block]:
+    return [Block(center_xy=[0.5, 0.1], height=0.075),
+            Block(center_xy=[0.9, -0.1], height=0.15),
+            Block(center_xy=[1.3, 0.1], height=0.075)]
+
+
+@dataclass
+class CinderBlocks:
+    """Flat stiff ground with cinder blocks on it (Fig. 4.7).
+
+    Blocks may overlap (they are all fixed geometry); the top surface at a
+    point is the highest block there.
+
+    Args:
+        blocks: The blocks (default: 0.075, 0.15, 0.075 m tall, alternating
+            +-0.1 m laterally, 0.4 m apart, as in Fig. 4.7).
+        friction: Coulomb coefficient [-], blocks and ground (0.8).
+        point_stiffness: [N/m] per contact point (concrete, stiff).
+        relaxation_time: [s] (SAP).
+        hunt_crossley_dissipation: [s/m] (lagged/similar).
+    """
+
+    blocks: list[Block] = field(default_factory=_default_blocks)
+    friction: float = 0.8
+    point_stiffness: float = 1.0e7
+    relaxation_time: float = 2.0e-3
+    hunt_crossley_dissipation: float = 10.0
+
+
+@dataclass
+class Steps:
+    """A staircase along world +x on flat stiff ground.
+
+    Step i occupies x in [start_x + i tread_depth, start_x + (i+1)
+    tread_depth], y in [center_y - width/2, center_y + width/2] and z in
+    [0, heights[i]] (solid).  Heights are absolute, so a decreasing list
+    gives steps down.
+
+    Args:
+        start_x: x of the first riser [m].
+        tread_depth: Depth of each tread along x [m] (0.3: a 0.25 m foot
+            plus margin).
+        width: Width along y [m].
+        center_y: Lateral centre [m].
+        heights: Top-surface height of each step above the ground [m]
+            (each > 0).  Default 5 cm risers, within THOR's knee torque
+            (Sec. 5.2 notes it cannot step at significant heights).
+        friction: Coulomb coefficient [-] (0.8).
+        point_stiffness: [N/m] per contact point (stiff).
+        relaxation_time: [s] (SAP).
+        hunt_crossley_dissipation: [s/m] (lagged/similar).
+    """
+
+    start_x: float = 0.5
+    tread_depth: float = 0.3
+    width: float = 1.0
+    center_y: float = 0.0
+    heights: list[float] = field(default_factory=lambda: [0.05, 0.10, 0.15])
+    friction: float = 0.8
+    point_stiffness: float = 1.0e7
+    relaxation_time: float = 2.0e-3
+    hunt_crossley_dissipation: float = 10.0
+
+
+@dataclass
+class BalanceBoard:
+    """A board pivoting about a horizontal hinge, on flat stiff ground.
+
+    The board is the body ``balance_board`` on the revolute joint
+    ``balance_board_hinge`` to the world (Fig. 3.13, left).  Board frame
+    B: x along the board's length (across the hinge), y along the hinge,
+    z up; at ``yaw_deg = 0`` B is aligned with the world, so the hinge axis
+    is world +y and the board pitches.  The hinge passes through
+    ``(center_xy, hinge_height)``; the board's top face is at
+    ``top_height`` when level.  A positive hinge angle (right-hand rule
+    about the hinge axis) lowers the board's +x end.  The joint limit
+    ``max_tilt_deg`` is the mechanical stop; it may not exceed the angle at
+    which the board's end reaches the floor (board-floor contact is live,
+    so a larger limit would make the floor the stop through a single
+    box-vs-plane contact point).  With no hinge spring the board under a
+    standing robot is an inverted pendulum: level only by symmetry or
+    by control.
+
+    Args:
+        center_xy: Hinge position [m], world x, y (board centred on it).
+        yaw_deg: Rotation of the board about world z [deg].
+        length: Board length across the hinge [m] (0.6: a foot and margin
+            each side of the pivot).
+        width: Board width along the hinge [m] (0.5: two feet 0.2 m apart
+            plus margin).
+        thickness: Board thickness [m] (0.03, plywood).
+        top_height: Height of the level board's top face [m].
+        hinge_height: Height of the hinge axis [m] (default: the board's
+            underside, a pivot directly below the board).
+        mass: Board mass [kg].
+        hinge_damping: Viscous hinge damping [N m s/rad] (1.0: a little
+            friction in the pivot).
+        hinge_stiffness: Torsional spring to level [N m/rad] (0: a free
+            pivot, as in the experiment).
+        max_tilt_deg: Joint limit +-[deg] (12 < the 13.5 deg at which the
+            default board reaches the floor).
+        friction: Coulomb coefficient [-], board and floor (wood and
+            concrete with rubber, 0.7).
+        point_stiffness: [N/m] per contact point, board and floor.
+        relaxation_time: [s] (SAP).
+        hunt_crossley_dissipation: [s/m] (lagged/similar).
+    """
+
+    center_xy: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    yaw_deg: float = 0.0
+    length: float = 0.6
+    width: float = 0.5
+    thickness: float = 0.03
+    top_height: float = 0.10
+    hinge_height: float = 0.07
+    mass: float = 4.0
+    hinge_damping: float = 1.0
+    hinge_stiffness: float = 0.0
+    max_tilt_deg: float = 12.0
+    friction: float = 0.7
+    point_stiffness: float = 1.0e7
+    relaxation_time: float = 2.0e-3
+    hunt_crossley_dissipation: float = 10.0
+
+
+@dataclass
+class Slope:
+    """A flat inclined plane through the world origin: the ship deck.
+
+    Surface height h(x, y) = tan(angle) (x cos(heading) + y sin(heading)):
+    the deck rises along the horizontal direction ``heading_deg`` (from
+    world +x towards +y).  The ex-USS Shadwell deck was low-friction epoxy
+    warped by about 5 deg (Sec. 5.1).  A body stays put on it only if the
+    pair friction is >= tan(angle) (0.0875 at 5 deg).
+
+    Args:
+        angle_deg: Inclination [deg], in [0, 45).
+        heading_deg: Direction of steepest ascent [deg] about world z.
+        friction: Coulomb coefficient [-] (epoxy deck, 0.3).
+        point_stiffness: [N/m] per contact point (steel deck, stiff).
+        relaxation_time: [s] (SAP).
+        hunt_crossley_dissipation: [s/m] (lagged/similar).
+    """
+
+    angle_deg: float = 5.0
+    heading_deg: float = 0.0
+    friction: float = 0.3
+    point_stiffness: float = 1.0e7
+    relaxation_time: float = 2.0e-3
+    hunt_crossley_dissipation: float = 10.0
+
+
+#: The scenario schema's terrain field: a tagged union (``!Cement {}``...).
+TerrainConfig = typing.Union[
+    Cement, Grass, Gravel, CinderBlocks, Steps, BalanceBoard, Slope]
+#: The concrete config classes, in the union's order.
+TERRAIN_KINDS = typing.get_args(TerrainConfig)
+
+
+@dataclass
+class FootMaterial:
+    """Contact material carried by the robot's foot spheres.
+
+    Given to :func:`add_terrain`, it makes the terrain's registered
+    material such that the (foot, terrain) *pair* has the configured
+    friction, stiffness, relaxation time and dissipation exactly.
+
+    Args:
+        friction: Foot Coulomb coefficient [-].
+        point_stiffness: Foot point stiffness [N/m]; must exceed every
+            configured terrain stiffness (1e9 leaves them all reachable).
+        relaxation_time: Foot relaxation time [s]; 0 recommended.
+        hunt_crossley_dissipation: Foot H&C dissipation [s/m].
+    """
+
+    friction: float = 1.0
+    point_stiffness: float = 1.0e9
+    relaxation_time: float = 0.0
+    hunt_crossley_dissipation: float = 0.0
+
+
+@dataclass
+class GravelPiece:
+    """One gravel stone: geometry name (``terrain_gravel_NNNN``), box size
+    [m], pose in world, tilt [rad]."""
+
+    name: str
+    size: np.ndarray
+    X_WP: object  # pydrake.math.RigidTransform
+    tilt_rad: float
+
+
+@dataclass
+class TerrainInfo:
+    """What :func:`add_terrain` built.
+
+    Attributes:
+        kind: Config class name, e.g. ``"Grass"``.
+        model_instance: The ``terrain`` ModelInstanceIndex (balance board).
+        body_name: Body carrying the fixed geometry: ``world``.
+        nominal_height: Ground height [m] at the world origin (unloaded).
+        height_at: ``(x, y) -> z`` [m] of the unloaded nominal top surface
+            (gravel: the base ground, stones excluded; balance board: the
+            level board).
+        material: The material registered on the terrain geometry (after
+            solving for ``foot``, if given): keys friction,
+            point_stiffness, relaxation_time, hunt_crossley_dissipation.
+        balance_board_joint: Hinge joint name, or None.
+        balance_board_body: Board body name, or None.
+        hinge_axis_W: Unit hinge axis in world, or None.
+        hinge_point_W: A point on the hinge axis in world [m], or None.
+        gravel_pieces: The stones (Gravel only).
+    """
+
+    kind: str
+    model_instance: object
+    body_name: str
+    nominal_height: float
+    height_at: Callable[[float, float], float]
+    material: dict
+    balance_board_joint: str | None = None
+    balance_board_body: str | None = None
+    hinge_axis_W: np.ndarray | None = None
+    hinge_point_W: np.ndarray | None = None
+    gravel_pieces: list[GravelPiece] = field(default_factory=list)
+
+
+# --------------------------------------------------------------------------
+# Validation.
+# --------------------------------------------------------------------------
+
+def _fail(name: str, message: str, value) -> None:
+    raise ThorInputError(f"{name} {message}, got {value!r}")
+
+
+def _finite(name, value):
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        _fail(name, "must be finite", value)
+
+
+def _positive(name, value):
+    _finite(name, value)
+    if not value > 0:
+        _fail(name, "must be > 0", value)
+
+
+def _nonneg(name, value):
+    _finite(name, value)
+    if not value >= 0:
+        _fail(name, "must be >= 0", value)
+
+
+def _vec(name, value, n):
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        _fail(name, f"must be a list of {n} numbers", value)
+    if arr.shape != (n,):
+        _fail(name, f"must be a list of {n} numbers", value)
+    _finite(name, arr)
+    return arr
+
+
+def _validate_material(prefix, config):
+    _nonneg(f"{prefix}.friction", config.friction)
+    _positive(f"{prefix}.point_stiffness", config.point_stiffness)
+    _nonneg(f"{prefix}.relaxation_time", config.relaxation_time)
+    _nonneg(f"{prefix}.hunt_crossley_dissipation",
+            config.hunt_crossley_dissipation)
+
+
+def validate_terrain(config) -> None:
+    """Raises ThorInputError naming the field of any out-of-range value."""
+    if not isinstance(config, TERRAIN_KINDS):
+        raise ThorInputError(
+            f"terrain must be one of "
+            f"{[k.__name__ for k in TERRAIN_KINDS]}, got {config!r}")
+    p = type(config).__name__
+    _validate_material(p, config)
+    if isinstance(config, Gravel):
+        _vec(f"{p}.center_xy", config.center_xy, 2)
+        size = _vec(f"{p}.size_xy", config.size_xy, 2)
+        if not np.all(size > 0):
+            _fail(f"{p}.size_xy", "must be > 0", config.size_xy)
+        if not isinstance(config.num_pieces, int) or config.num_pieces < 0:
+            _fail(f"{p}.num_pieces", "must be an int >= 0", config.num_pieces)
+        _positive(f"{p}.piece_size_min", config.piece_size_min)
+        _positive(f"{p}.piece_size_max", config.piece_size_max)
+        if config.piece_size_max < config.piece_size_min:
+            _fail(f"{p}.piece_size_max", "must be >= piece_size_min "
+                  f"({config.piece_size_min})", config.piece_size_max)
+        _nonneg(f"{p}.max_tilt_deg", config.max_tilt_deg)
+        if config.max_tilt_deg > 90:
+            _fail(f"{p}.max_tilt_deg", "must be <= 90", config.max_tilt_deg)
+    elif isinstance(config, CinderBlocks):
+        for i, b in enumerate(config.blocks):
+            q = f"{p}.blocks[{i}]"
+            _vec(f"{q}.center_xy", b.center_xy, 2)
+            size = _vec(f"{q}.size_xy", b.size_xy, 2)
+            if not np.all(size > 0):
+                _fail(f"{q}.size_xy", "must be > 0", b.size_xy)
+            _positive(f"{q}.height", b.height)
+            _finite(f"{q}.yaw_deg", b.yaw_deg)
+    elif isinstance(config, Steps):
+        _finite(f"{p}.start_x", config.start_x)
+        _positive(f"{p}.tread_depth", config.tread_depth)
+        _positive(f"{p}.width", config.width)
+        _finite(f"{p}.center_y", config.center_y)
+        for i, h in enumerate(config.heights):
+            _positive(f"{p}.heights[{i}]", h)
+    elif isinstance(config, BalanceBoard):
+        _vec(f"{p}.center_xy", config.center_xy, 2)
+        _finite(f"{p}.yaw_deg", config.yaw_deg)
+        _positive(f"{p}.length", config.length)
+        _positive(f"{p}.width", config.width)
+        _positive(f"{p}.thickness", config.thickness)
+        _positive(f"{p}.top_height", config.top_height)
+        _nonneg(f"{p}.hinge_height", config.hinge_height)
+        if config.hinge_height > config.top_height:
+            _fail(f"{p}.hinge_height", "must be <= top_height "
+                  f"({config.top_height})", config.hinge_height)
+        if config.top_height - config.thickness < 0:
+            _fail(f"{p}.thickness", "must be <= top_height "
+                  f"({config.top_height})", config.thickness)
+        _positive(f"{p}.mass", config.mass)
+        _nonneg(f"{p}.hinge_damping", config.hinge_damping)
+        _nonneg(f"{p}.hinge_stiffness", config.hinge_stiffness)
+        _positive(f"{p}.max_tilt_deg", config.max_tilt_deg)
+        limit = math.degrees(_board_floor_angle(config))
+        if config.max_tilt_deg > limit:
+            _fail(f"{p}.max_tilt_deg", "must not exceed the angle at which "
+                  f"the board reaches the floor ({limit:.2f} deg)",
+                  config.max_tilt_deg)
+    elif isinstance(config, Slope):
+        _nonneg(f"{p}.angle_deg", config.angle_deg)
+        if not config.angle_deg < 45:
+            _fail(f"{p}.angle_deg", "must be < 45", config.angle_deg)
+        _finite(f"{p}.heading_deg", config.heading_deg)
+
+
+def _board_floor_angle(config: BalanceBoard) -> float:
+    """Tilt [rad] at which the board's lower end edge touches the floor."""
+    # Lowest point of the tilted board: its bottom end edge, at distance
+    # r from the hinge in the board's x-z plane.
+    half = 0.5 * config.length
+    dz = config.top_height - config.thickness - config.hinge_height  # <= 0?
+    # Bottom end edge relative to hinge: (half, dz); rotated by theta its
+    # height is hinge_height + dz cos(theta) - half sin(theta).
+    r = math.hypot(half, dz)
+    phi = math.atan2(dz, half)
+    s = (config.hinge_height) / r
+    if s >= 1.0:
+        return math.pi / 2
+    return math.asin(s) + phi
+
+
+# --------------------------------------------------------------------------
+# Pair-material helpers.
+# --------------------------------------------------------------------------
+
+def combined_friction(mu_a: float, mu_b: float) -> float:
+    """Drake's pair friction rule 2 mu_a mu_b / (mu_a + mu_b)."""
+    if mu_a + mu_b == 0:
+        return 0.0
+    return 2.0 * mu_a * mu_b / (mu_a + mu_b)
+
+
+def combined_stiffness(k_a: float, k_b: float) -> float:
+    """Drake's pair point-stiffness rule (springs in series)."""
+    return k_a * k_b / (k_a + k_b)
+
+
+def terrain_material(config, foot: FootMaterial | None = None) -> dict:
+    """The material to register on ``config``'s geometry.
+
+    Without ``foot`` it is the configured values.  With ``foot`` it is
+    solved so that Drake's pair rules give the configured values for the
+    (foot, terrain) pair; raises ThorInputError if that is impossible
+    (foot softer than the target, foot tau above it, ...).
+    """
+    p = type(config).__name__
+    mu, k = config.friction, config.point_stiffness
+    tau, d = config.relaxation_time, config.hunt_crossley_dissipation
+    if foot is None:
+        return dict(friction=mu, point_stiffness=k, relaxation_time=tau,
+                    hunt_crossley_dissipation=d)
+    mu_f, k_f = foot.friction, foot.point_stiffness
+    if mu == 0:
+        mu_t = 0.0
+    elif mu < 2 * mu_f:
+        mu_t = mu * mu_f / (2 * mu_f - mu)
+    else:
+        raise ThorInputError(
+            f"{p}.friction {mu} is unreachable with foot friction {mu_f} "
+            f"(pair friction < 2 x foot friction)")
+    if not k < k_f:
+        raise ThorInputError(
+            f"{p}.point_stiffness {k} is unreachable with foot stiffness "
+            f"{k_f} (pair stiffness < foot stiffness)")
+    k_t = k * k_f / (k_f - k)
+    tau_t = tau - foot.relaxation_time
+    if tau_t < 0:
+        raise ThorInputError(
+            f"{p}.relaxation_time {tau} is unreachable with foot relaxation "
+            f"time {foot.relaxation_time} (pair tau = sum)")
+    d_t = (d * (k_f + k_t) - k_t * foot.hunt_crossley_dissipation) / k_f
+    if d_t < 0:
+        raise ThorInputError(
+            f"{p}.hunt_crossley_dissipation {d} is unreachable with foot "
+            f"dissipation {foot.hunt_crossley_dissipation}")
+    return dict(friction=mu_t, point_stiffness=k_t, relaxation_time=tau_t,
+                hunt_crossley_dissipation=d_t)
+
+
+def make_proximity_properties(material: dict):
+    """Fresh ProximityProperties carrying ``material`` (point contact)."""
+    from pydrake.geometry import AddContactMaterial, ProximityProperties
+    from pydrake.multibody.plant import CoulombFriction
+
+    props = ProximityProperties()
+    AddContactMaterial(
+        dissipation=material["hunt_crossley_dissipation"],
+        point_stiffness=material["point_stiffness"],
+        friction=CoulombFriction(material["friction"], material["friction"]),
+        properties=props)
+    props.AddProperty("material", "relaxation_time",
+                      material["relaxation_time"])
+    return props
+
+
+# --------------------------------------------------------------------------
+# Geometry.
+# --------------------------------------------------------------------------
+
+_COLORS = {
+    "Cement": [0.62, 0.62, 0.60, 1.0],
+    "Grass": [0.30, 0.55, 0.20, 1.0],
+    "Gravel": [0.55, 0.52, 0.48, 1.0],
+    "stone": [0.45, 0.43, 0.40, 1.0],
+    "block": [0.70, 0.70, 0.68, 1.0],
+    "board": [0.72, 0.55, 0.33, 1.0],
+    "Slope": [0.45, 0.50, 0.55, 1.0],
+}
+
+
+class _Builder:
+    """Registers geometry on the world body with one material."""
+
+    def __init__(self, plant, props, kind):
+        self.plant = plant
+        self.props = props
+        self.kind = kind
+        self.instance = plant.AddModelInstance(TERRAIN_MODEL_INSTANCE)
+        self.body = plant.world_body()
+
+    def collision(self, X, shape, name, body=None):
+        from pydrake.geometry import ProximityProperties
+
+        body = body or self.body
+        self.plant.RegisterCollisionGeometry(
+            body, X, shape, GEOMETRY_PREFIX + name,
+            ProximityProperties(self.props))
+
+    def visual(self, X, shape, name, color, body=None):
+        body = body or self.body
+        self.plant.RegisterVisualGeometry(
+            body, X, shape, GEOMETRY_PREFIX + name,
+            np.asarray(color, dtype=float))
+
+    def box(self, X, size, name, color, body=None):
+        from pydrake.geometry import Box
+
+        shape = Box(*size)
+        self.collision(X, shape, name, body)
+        self.visual(X, shape, name + "_visual", color, body)
+
+    def ground(self, color, X_WG=None, *, as_box=False):
+        """Ground whose surface is the xy plane of X_WG (default identity).
+
+        A HalfSpace, unless ``as_box``: then a box GROUND_BOX_SIZE (top face
+        on the surface).  Many anchored boxes registered together with an
+        anchored HalfSpace segfault Drake 1.51.1 (FCL's anchored broadphase
+        tree with an infinite AABB; reproduced with ~250 boxes), so terrains
+        with extra fixed geometry use the box ground.
+        """
+        from pydrake.geometry import Box, HalfSpace
+        from pydrake.math import RigidTransform
+
+        X_WG = X_WG if X_WG is not None else RigidTransform()
+        if as_box:
+            lx, ly, lz = GROUND_BOX_SIZE
+            X_WB = X_WG @ RigidTransform([0.0, 0.0, -0.5 * lz])
+            self.box(X_WB, GROUND_BOX_SIZE, "ground", color)
+            return
+        self.collision(X_WG, HalfSpace(), "ground")
+        e = GROUND_VISUAL_HALF_EXTENT
+        t = GROUND_VISUAL_THICKNESS
+        X_GV = RigidTransform([0.0, 0.0, -0.5 * t])
+        self.visual(X_WG @ X_GV, Box(2 * e, 2 * e, t), "ground_visual", color)
+
+
+def _flat(z=0.0):
+    return lambda x, y: z
+
+
+def _rz(deg):
+    from pydrake.math import RotationMatrix
+
+    return RotationMatrix.MakeZRotation(math.radians(deg))
+
+
+def _gravel_layout(config: Gravel, random_seed: int) -> list[GravelPiece]:
+    """The stones: a pure function of (config, random_seed)."""
+    from pydrake.common.eigen_geometry import AngleAxis
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    rng = np.random.default_rng(random_seed)
+    cx, cy = config.center_xy
+    sx, sy = config.size_xy
+    pieces = []
+    max_tilt = math.radians(config.max_tilt_deg)
+    for i in range(config.num_pieces):
+        size = rng.uniform(config.piece_size_min, config.piece_size_max, 3)
+        x = cx + rng.uniform(-0.5, 0.5) * sx
+        y = cy + rng.uniform(-0.5, 0.5) * sy
+        yaw = rng.uniform(0.0, 2 * math.pi)
+        tilt = rng.uniform(0.0, max_tilt)
+        axis_angle = rng.uniform(0.0, 2 * math.pi)
+        axis = np.array([math.cos(axis_angle), math.sin(axis_angle), 0.0])
+        R = (RotationMatrix(AngleAxis(tilt, axis))
+             @ RotationMatrix.MakeZRotation(yaw))
+        pieces.append(GravelPiece(
+            name=f"gravel_{i:04d}", size=size,
+            X_WP=RigidTransform(R, [x, y, 0.0]), tilt_rad=tilt))
+    return pieces
+
+
+def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
+                foot: FootMaterial | None = None) -> TerrainInfo:
+    """Registers ``config``'s terrain on ``plant`` (before Finalize).
+
+    Args:
+        plant: A MultibodyPlant registered with ``scene_graph``, not yet
+            finalized.
+        scene_graph: Its SceneGraph (kept for symmetry with the other
+            ``Add*`` functions; geometry goes through the plant).
+        config: One of :data:`TerrainConfig`; validated here.
+        random_seed: Seed of the random layout (Gravel only).
+        foot: If given, the foot spheres' material; the terrain's material
+            is then solved so that the pair has the configured values (see
+            :func:`terrain_material`).
+
+    Returns:
+        A :class:`TerrainInfo`.
+
+    Raises:
+        ThorInputError: bad config (the message names the field).
+    """
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.tree import (FixedOffsetFrame, RevoluteJoint,
+                                        RevoluteSpring, SpatialInertia)
+
+    del scene_graph  # geometry is registered through the plant.
+    validate_terrain(config)
+    if plant.is_finalized():
+        raise RuntimeError("add_terrain must be called before Finalize()")
+    kind = type(config).__name__
+    material = terrain_material(config, foot)
+    b = _Builder(plant, make_proximity_properties(material), kind)
+    info = TerrainInfo(kind=kind, model_instance=b.instance,
+                       body_name=plant.world_body().name(),
+                       nominal_height=0.0,
+                       height_at=_flat(0.0), material=material)
+
+    if isinstance(config, (Cement, Grass)):
+        b.ground(_COLORS[kind])
+    elif isinstance(config, Gravel):
+        b.ground(_COLORS["Cement"], as_box=True)
+        info.gravel_pieces = _gravel_layout(config, random_seed)
+        for piece in info.gravel_pieces:
+            b.box(piece.X_WP, piece.size, piece.name, _COLORS["stone"])
+            piece.name = GEOMETRY_PREFIX + piece.name  # as registered
+    elif isinstance(config, CinderBlocks):
+        b.ground(_COLORS["Cement"], as_box=True)
+        boxes = []
+        for i, blk in enumerate(config.blocks):
+            X = RigidTransform(_rz(blk.yaw_deg),
+                               [blk.center_xy[0], blk.center_xy[1],
+                                0.5 * blk.height])
+            size = [blk.size_xy[0], blk.size_xy[1], blk.height]
+            b.box(X, size, f"cinder_block_{i}", _COLORS["block"])
+            boxes.append((X, size))
+        info.height_at = _boxes_height(boxes)
+        info.nominal_height = info.height_at(0.0, 0.0)
+    elif isinstance(config, Steps):
+        b.ground(_COLORS["Cement"], as_box=True)
+        boxes = []
+        for i, h in enumerate(config.heights):
+            x = config.start_x + (i + 0.5) * config.tread_depth
+            X = RigidTransform([x, config.center_y, 0.5 * h])
+            size = [config.tread_depth, config.width, h]
+            b.box(X, size, f"step_{i}", _COLORS["block"])
+            boxes.append((X, size))
+        info.height_at = _boxes_height(boxes)
+        info.nominal_height = info.height_at(0.0, 0.0)
+    elif isinstance(config, BalanceBoard):
+        b.ground(_COLORS["Cement"])
+        R_WH = _rz(config.yaw_deg)
+        p_WH = [config.center_xy[0], config.center_xy[1],
+                config.hinge_height]
+        X_WH = RigidTransform(R_WH, p_WH)
+        # Board body frame B = hinge frame at q = 0; the box centre sits
+        # above the hinge by (top - thickness/2 - hinge_height).
+        dz = config.top_height - 0.5 * config.thickness - config.hinge_height
+        size = [config.length, config.width, config.thickness]
+        M_BBcm = SpatialInertia.SolidBoxWithMass(config.mass, *size)
+        M_BBo = M_BBcm.Shift([0.0, 0.0, -dz])
+        board = plant.AddRigidBody(BALANCE_BOARD_BODY, b.instance, M_BBo)
+        hinge_frame = plant.AddFrame(FixedOffsetFrame(
+            "balance_board_hinge_parent", plant.world_frame(), X_WH))
+        limit = math.radians(config.max_tilt_deg)
+        joint = plant.AddJoint(RevoluteJoint(
+            BALANCE_BOARD_JOINT, hinge_frame, board.body_frame(),
+            [0.0, 1.0, 0.0], -limit, limit, config.hinge_damping))
+        if config.hinge_stiffness > 0:
+            plant.AddForceElement(
+                RevoluteSpring(joint, 0.0, config.hinge_stiffness))
+        b.box(RigidTransform([0.0, 0.0, dz]), size, "balance_board",
+              _COLORS["board"], body=board)
+        info.balance_board_joint = BALANCE_BOARD_JOINT
+        info.balance_board_body = BALANCE_BOARD_BODY
+        info.hinge_axis_W = R_WH.col(1).copy()
+        info.hinge_point_W = np.array(p_WH)
+        X_WTop = RigidTransform(R_WH, [p_WH[0], p_WH[1], config.top_height])
+        info.height_at = _boxes_height([(
+            X_WTop @ RigidTransform([0, 0, -0.5 * config.thickness]),
+            size)])
+        info.nominal_height = info.height_at(*config.center_xy)
+    elif isinstance(config, Slope):
+        th = math.radians(config.angle_deg)
+        psi = math.radians(config.heading_deg)
+        R_WD = slope_rotation(config)
+        b.ground(_COLORS["Slope"], RigidTransform(R_WD, [0.0, 0.0, 0.0]))
+        t = math.tan(th)
+        c, s = math.cos(psi), math.sin(psi)
+        info.height_at = lambda x, y: t * (x * c + y * s)
+    else:  # pragma: no cover (validate_terrain rejects other types)
+        raise AssertionError(kind)
+    return info
+
+
+def _boxes_height(boxes):
+    """Height function: top of the highest box containing (x, y), else 0."""
+    def height_at(x, y):
+        z = 0.0
+        for X, size in boxes:
+            p = X.inverse() @ np.array([x, y, 0.0])
+            if abs(p[0]) <= 0.5 * size[0] and abs(p[1]) <= 0.5 * size[1]:
+                z = max(z, X.translation()[2] + 0.5 * size[2])
+        return z
+    return height_at
+
+
+def slope_rotation(config: Slope):
+    """R_WD: world-from-deck rotation (deck z = surface normal, x uphill)."""
+    from pydrake.math import RotationMatrix
+
+    return (RotationMatrix.MakeZRotation(math.radians(config.heading_deg))
+            @ RotationMatrix.MakeYRotation(-math.radians(config.angle_deg)))
+
+
+def config_fields(config) -> list[str]:
+    """Field names of a terrain config (for docs and tests)."""
+    return [f.name for f in dataclasses.fields(config)]
