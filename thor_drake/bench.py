@@ -12,6 +12,7 @@ Each benchmark module exposes ``add_bench_parser(subparsers)`` and sets
 import importlib
 
 BENCH_MODULES = [
+    "thor_drake.planning.commands",
 ]
 
 

@@ -20,6 +20,7 @@ from thor_drake.errors import ThorInputError
 # Each module provides add_parser(subparsers).  Order = order in --help.
 COMMAND_MODULES = [
     "thor_drake.commands",
+    "thor_drake.planning.commands",
 ]
 
 EXIT_INPUT_ERROR = 2
