@@ -236,3 +236,16 @@ def test_unknown_variant_is_a_clear_error():
 
     with pytest.raises(ThorInputError, match="unknown THOR variant"):
         mut.add_thor(MultibodyPlant(1e-3), "tiny")
+
+
+def test_leg_effort_limits_are_the_actuation_geometry_capacity(sim):
+    """The URDF's leg effort limits are the peak torque the SEAs can exert
+    through the mechanisms (2225 N, Table 2.2), within 1 N m rounding."""
+    from thor_drake.actuation.mechanisms import joint_effort_limits
+
+    _, plant, _, mi = sim
+    jm = mut.JointMap.make(plant, model_instance=mi)
+    limits = joint_effort_limits()
+    for name in cv.LEG_JOINTS:
+        assert jm.effort[jm.names.index(name)] == pytest.approx(
+            limits[name], abs=0.5), name

@@ -160,3 +160,24 @@ def test_ideal_actuation_is_the_impedance_law_clamped_and_rejects_nan():
     assert np.all(np.isfinite(tau2))
     assert tau2[5] == tau[5]
     assert events.get_vector(1).CopyToVector()[0] == 1
+
+
+def _sole_height_after_settling(terrain):
+    scenario = load_scenario(STAND, overrides=[f"terrain=!{terrain} {{}}"])
+    result = run(scenario=scenario, duration=2.0)
+    assert not result.metrics["fell"]
+    plant = result.built.info.plant
+    pctx = plant.GetMyContextFromRoot(result.context)
+    return np.mean([plant.GetFrameByName(f"{s}_sole_frame").CalcPoseInWorld(
+        pctx).translation()[2] for s in "lr"]), result
+
+
+def test_grass_sinks_more_than_cement_under_the_standing_robot():
+    """The defining property of the compliant terrain, on THOR itself."""
+    z_cement, _ = _sole_height_after_settling("Cement")
+    z_grass, result = _sole_height_after_settling("Grass")
+    sink_cement, sink_grass = -z_cement, -z_grass
+    assert sink_grass > 0.005
+    assert sink_grass > 5 * max(sink_cement, 1e-6)
+    m = result.metrics
+    assert m["contact_force_z_over_weight"] == pytest.approx(1.0, abs=0.02)

@@ -73,16 +73,18 @@ MASS = {
 # Joint limits (rad) and effort limits (N m).
 # Hip yaw/roll and ankle pitch/roll ranges: Table 2.1 (left leg).  Other
 # ranges are human-like assumptions (models/README.md).
-# Leg effort limits: the peak actuator torque capacity (Table 2.1 maxima for
-# the parallel joints; 2225 N (Table 2.2) on a 0.09 m lever for the serial
-# pitch joints).  Upper-body limits: rotary servo assumptions.
+# Leg effort limits: the peak torque capacity of the actuation geometry
+# (thor_drake/actuation/mechanisms.py, joint_effort_limits(): 2225 N per SEA,
+# Table 2.2, through the parallel mechanisms fitted to Table 2.1 and the
+# 0.09 m levers of the serial pitch joints), rounded to 1 N m.
+# Upper-body limits: rotary servo assumptions.
 LEG_LIMITS = {  # suffix: (lo_deg, hi_deg, effort_Nm, velocity_rad_s)
     "hip_yaw": (-20.0, 45.0, 115.0, 6.0),       # Table 2.1
     "hip_roll": (-30.0, 45.0, 175.0, 6.0),      # Table 2.1
     "hip_pitch": (-100.0, 30.0, 200.0, 6.0),
     "knee_pitch": (0.0, 130.0, 200.0, 6.0),
-    "ankle_pitch": (-55.0, 35.0, 290.0, 6.0),   # Table 2.1
-    "ankle_roll": (-30.0, 30.0, 222.0, 6.0),    # Table 2.1
+    "ankle_pitch": (-55.0, 35.0, 292.0, 6.0),   # Table 2.1
+    "ankle_roll": (-30.0, 30.0, 210.0, 6.0),    # Table 2.1
 }
 MIRRORED = ("hip_yaw", "hip_roll", "ankle_roll")
 ARM_LIMITS = {

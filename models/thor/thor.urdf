@@ -716,14 +716,14 @@
     <child link="l_ankle_pitch_link"/>
     <origin xyz="0 0 -0.35" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.959931" upper="0.610865" effort="290" velocity="6"/>
+    <limit lower="-0.959931" upper="0.610865" effort="292" velocity="6"/>
   </joint>
   <joint name="l_ankle_roll" type="revolute">
     <parent link="l_ankle_pitch_link"/>
     <child link="l_ankle_roll_link"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.523599" upper="0.523599" effort="222" velocity="6"/>
+    <limit lower="-0.523599" upper="0.523599" effort="210" velocity="6"/>
   </joint>
   <joint name="l_foot_ft" type="fixed">
     <parent link="l_ankle_roll_link"/>
@@ -763,14 +763,14 @@
     <child link="r_ankle_pitch_link"/>
     <origin xyz="0 0 -0.35" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.959931" upper="0.610865" effort="290" velocity="6"/>
+    <limit lower="-0.959931" upper="0.610865" effort="292" velocity="6"/>
   </joint>
   <joint name="r_ankle_roll" type="revolute">
     <parent link="r_ankle_pitch_link"/>
     <child link="r_ankle_roll_link"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.523599" upper="0.523599" effort="222" velocity="6"/>
+    <limit lower="-0.523599" upper="0.523599" effort="210" velocity="6"/>
   </joint>
   <joint name="r_foot_ft" type="fixed">
     <parent link="r_ankle_roll_link"/>
