@@ -179,7 +179,7 @@ def run_bench_dcm(*, repeat=200, plan=None) -> dict:
         drake_log.setLevel(old)
     # Agreement of the two CoM plans on flat ground (horizontal), a sanity
     # figure: ZmpPlanner uses a fixed height, ours the quintic height plan.
-    com_zmp = np.array([planner.get_nominal_com(t) for t in traj.t])[:, :, 0]
+    com_zmp = np.array([np.ravel(planner.get_nominal_com(t)) for t in traj.t])
     diff = np.linalg.norm(com_zmp - traj.com[:, :2], axis=1)
     return {
         "case": "6.0 s horizon, 0.5 s MPC, 5 ms samples (Sec. 4.6)",

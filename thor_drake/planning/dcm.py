@@ -492,26 +492,39 @@ def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
     """
     N = len(omega) - 1
     c = omega / (omega * omega - omega_dot)                # -C_k[1]
-    i = np.arange(1, N + 1)
-    j = np.arange(N)
-    m = i[:, None] - 1 - j[None, :]                        # A^m B
     dt2 = dt * dt
-    phi_u_y = np.where(m >= 0, 0.5 * dt2 + m * dt2 - c[1:, None] * dt, 0.0)
+    j = np.arange(N, dtype=float)
     xi0 = np.asarray(xi0, float)
     xi_dot0 = np.asarray(xi_dot0, float)
-    # Phi_0^y xi_0 - v_ys, (N, 3).
-    y_free = (xi0[None, :] + (i * dt - c[1:])[:, None] * xi_dot0[None, :]
+    # Phi_u^y[i, j] = C_i A^(i-1-j) B = g_i - dt^2 j for j < i (i = 1..N),
+    # g_i = dt^2/2 - c_i dt + dt^2 (i - 1).  Phi_u^yT Phi_u^y and
+    # Phi_u^yT v follow from suffix sums over i, with no BLAS call (BLAS
+    # threads cost more than the arithmetic at this size).
+    g = 0.5 * dt2 - c[1:] * dt + dt2 * j
+    s0 = N - j
+    s1 = np.cumsum(g[::-1])[::-1]
+    s2 = np.cumsum((g * g)[::-1])[::-1]
+    mx = np.maximum.outer(np.arange(N), np.arange(N))
+    jl_sum = j[:, None] + j[None, :]
+    jl_prod = j[:, None] * j[None, :]
+    PtP = s2[mx] - dt2 * jl_sum * s1[mx] + dt2 * dt2 * jl_prod * s0[mx]
+    # Phi_0^y xi_0 - v_ys, (N, 3):  C_i A^i xi_0 = xi_0 + (i dt - c_i) xi_dot_0.
+    i_dt = dt * np.arange(1, N + 1)
+    y_free = (xi0[None, :] + (i_dt - c[1:])[:, None] * xi_dot0[None, :]
               - vrp_ref[1:])
+    t0 = np.cumsum(y_free[::-1], axis=0)[::-1]
+    t1 = np.cumsum((g[:, None] * y_free)[::-1], axis=0)[::-1]
+    Pty = t1 - dt2 * j[:, None] * t0
     # Final state rows of Phi_u^xi and the free final-state error.
     p_row = 0.5 * dt2 + (N - 1 - j) * dt2
     v_row = np.full(N, dt)
     e_pos = xi0 + N * dt * xi_dot0 - xi_ref[N]
     e_vel = xi_dot0 - xi_dot_ref[N]
-    A_u = q * (phi_u_y.T @ phi_u_y) + f * (np.outer(p_row, p_row)
-                                           + np.outer(v_row, v_row))
+    A_u = q * PtP + f * (p_row[:, None] * p_row[None, :]
+                         + v_row[:, None] * v_row[None, :])
     A_u[np.diag_indices(N)] += r
-    b_u = -q * (phi_u_y.T @ y_free) - f * (np.outer(p_row, e_pos)
-                                           + np.outer(v_row, e_vel))
+    b_u = -q * Pty - f * (p_row[:, None] * e_pos[None, :]
+                          + v_row[:, None] * e_vel[None, :])
     u = scipy.linalg.cho_solve(scipy.linalg.cho_factor(A_u, check_finite=False),
                                b_u, check_finite=False)
     xi_dot = np.empty((N + 1, 3))
