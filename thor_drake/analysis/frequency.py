@@ -193,20 +193,24 @@ def magnitude_db(h):
     return 20 * np.log10(np.maximum(np.abs(h), 1e-300))
 
 
+HALF_POWER_DB = 10 * math.log10(2.0)  # the "-3 dB" point, 3.0103 dB
+
+
 def bandwidth_hz(f_hz, h, reference=None):
-    """First frequency where |H| drops 3 dB below ``reference`` (default
-    |H| at the lowest frequency), linearly interpolated in dB; nan if never.
+    """First frequency where |H| drops to half power (-3.01 dB) below
+    ``reference`` (default |H| at the lowest frequency), linearly
+    interpolated in dB; nan if never.
     """
     m = magnitude_db(h)
     ref = m[0] if reference is None else 20 * np.log10(abs(reference))
-    below = np.nonzero(m < ref - 3.0)[0]
+    below = np.nonzero(m < ref - HALF_POWER_DB)[0]
     if below.size == 0:
         return float("nan")
     k = below[0]
     if k == 0:
         return float(f_hz[0])
     f0, f1, m0, m1 = f_hz[k - 1], f_hz[k], m[k - 1], m[k]
-    t = (ref - 3.0 - m0) / (m1 - m0)
+    t = (ref - HALF_POWER_DB - m0) / (m1 - m0)
     return float(f0 + t * (f1 - f0))
 
 
