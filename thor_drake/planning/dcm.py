@@ -443,27 +443,32 @@ def forward_rk2_com(omega: np.ndarray, xi: np.ndarray, h: float, x0
     return _affine_scan(P, q, np.asarray(x0, float))
 
 
-def _affine_scan(P: np.ndarray, q: np.ndarray, x0: np.ndarray,
-                 chunk: int = 256) -> np.ndarray:
+def _affine_scan(P: np.ndarray, q: np.ndarray, x0: np.ndarray
+                 ) -> np.ndarray:
     """x_{k+1} = P_k x_k + q_k for k = 0..n-1 (x: rows of q's width).
 
     Within a chunk, x_{j+1} = G_j (x_0 + sum_{i<=j} q_i / G_i) with
-    G_j = prod_{i<=j} P_i; chunking keeps G far from under/overflow.  Falls
-    back to a loop if a product vanishes.
+    G_j = prod_{i<=j} P_i.  The terms grow along the sum (|P| < 1), so the
+    cumulative sum loses no precision; chunks are sized so that |G| stays
+    above 1e-100.  Falls back to a loop if some P_k is not positive.
     """
     n = len(P)
     out = np.empty((n + 1, q.shape[1]))
     out[0] = x0
+    if n == 0:
+        return out
+    if not np.all(P > 0):
+        for k in range(n):
+            out[k + 1] = P[k] * out[k] + q[k]
+        return out
+    worst = float(np.max(np.abs(np.log(P))))
+    chunk = n if worst == 0.0 else max(16, int(230.0 / worst))
     x = out[0]
     for s in range(0, n, chunk):
         e = min(n, s + chunk)
         G = np.cumprod(P[s:e])
-        if not (np.all(np.isfinite(G)) and np.min(np.abs(G)) > 1e-200):
-            for k in range(s, e):
-                out[k + 1] = P[k] * out[k] + q[k]
-        else:
-            out[s + 1:e + 1] = G[:, None] * (
-                x + np.cumsum(q[s:e] / G[:, None], axis=0))
+        out[s + 1:e + 1] = G[:, None] * (
+            x + np.cumsum(q[s:e] / G[:, None], axis=0))
         x = out[e]
     return out
 
