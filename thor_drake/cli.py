@@ -21,6 +21,7 @@ from thor_drake.errors import ThorInputError
 COMMAND_MODULES = [
     "thor_drake.commands",
     "thor_drake.planning.commands",
+    "thor_drake.actuation.sea_commands",
 ]
 
 EXIT_INPUT_ERROR = 2
