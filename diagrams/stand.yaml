@@ -8,7 +8,7 @@ initial:
   drop_height_m: 0.02
 actuation:
   bus_rate_hz: 500.0
-controller:
+controller: !PostureHold
   gains:
     leg_stiffness: 2000.0
     leg_damping: 40.0

@@ -15,7 +15,8 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from thor_drake import conventions as cv
 from thor_drake import model
 from thor_drake.errors import ThorInputError
-from thor_drake.scenario import JointGains, PostureHold, Scenario
+from thor_drake.scenario import (JointGains, PostureHold, Scenario,
+                                 WholeBodyQp)
 from thor_drake.station import ContactMonitor, StationInfo, make_station
 
 
@@ -74,9 +75,13 @@ def add_posture_hold(builder, station, scenario: Scenario):
         builder.Connect(src.get_output_port(), station.GetInputPort(name))
 
 
-def add_controller(builder, station, scenario: Scenario):
+def add_controller(builder, station, scenario: Scenario, info=None):
     if isinstance(scenario.controller, PostureHold):
         add_posture_hold(builder, station, scenario)
+    elif isinstance(scenario.controller, WholeBodyQp):
+        from thor_drake.control.stand import add_whole_body_controller
+
+        add_whole_body_controller(builder, station, info, scenario)
     else:
         raise ThorInputError(
             f"controller {type(scenario.controller).__name__} is not "
@@ -134,7 +139,7 @@ def build_diagram(scenario: Scenario, *, meshcat=None) -> BuiltDiagram:
     builder = DiagramBuilder()
     station, info = make_station(scenario)
     builder.AddSystem(station)
-    add_controller(builder, station, scenario)
+    add_controller(builder, station, scenario, info)
     loggers = add_instrumentation(builder, station, info, scenario)
     if meshcat is not None:
         add_meshcat(builder, station, scenario, meshcat)

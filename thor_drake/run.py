@@ -64,6 +64,9 @@ def compute_metrics(built, root_context, wall_time_s: float) -> dict:
             "rejected_setpoints").Eval(
                 built.station.GetMyContextFromRoot(root_context))[0]),
     }
+    from thor_drake.control.stand import controller_metrics
+
+    metrics.update(controller_metrics(built, root_context))
     torque = built.loggers["torque"].FindLog(root_context).data()
     if torque.size:
         limit = built.info.joint_map.effort

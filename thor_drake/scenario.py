@@ -13,6 +13,7 @@ with units and defaults, is ``docs/scenarios.md``.
 
 import dataclasses as dc
 import math
+import typing
 from typing import Optional
 
 from thor_drake.errors import ThorInputError
@@ -137,7 +138,10 @@ class PostureHold:
     gains: JointGains = dc.field(default_factory=JointGains)
 
 
-ControllerConfig = PostureHold
+from thor_drake.control.wbc import WholeBodyQp  # noqa: E402
+
+#: Tagged union: ``controller: !PostureHold {...}`` or ``!WholeBodyQp``.
+ControllerConfig = typing.Union[PostureHold, WholeBodyQp]
 
 
 @dc.dataclass
@@ -262,6 +266,12 @@ def validate(s: Scenario) -> Scenario:
     for name in ("ahrs_orientation_noise_rad", "ahrs_gyro_noise_rad_s",
                  "ft_force_noise_n", "ft_torque_noise_nm"):
         _nonnegative(f"sensors.{name}", getattr(s.sensors, name))
+    if isinstance(s.controller, WholeBodyQp):
+        from thor_drake.control.stand import validate_stand
+        from thor_drake.control.wbc import validate_config
+
+        validate_config(s.controller)
+        validate_stand(s.controller.stand)
     if isinstance(s.controller, PostureHold):
         for f in dc.fields(JointGains):
             _nonnegative(f"controller.gains.{f.name}",

@@ -1,0 +1,20 @@
+# THOR balancing in double support with the whole-body QP controller
+# (Sec. 3.4), the Sec. 3.6.2 state estimator and the stand behaviour
+# (Sec. 3.5.1): the DCM reference sits above the centre of the support
+# polygon.  Ideal joint torques (actuation: ideal).  Optional push, e.g.
+#   --set push.time_s=5 (add a push: block below).
+simulation_duration: 10.0
+terrain: !Cement {}
+initial:
+  crouch_rad: 0.54
+  drop_height_m: 0.005
+actuation:
+  bus_rate_hz: 500.0
+controller: !WholeBodyQp
+  rate_hz: 150.0
+  solver: osqp
+  stand:
+    mode: double
+    com_height_m: 0.80
+metrics:
+  settle_time_s: 3.0

@@ -1,0 +1,408 @@
+"""The stand behaviour (Sec. 3.5.1) and the whole-body controller recipe.
+
+Double support: the DCM reference sits above the centre of the support
+polygon (the two sole centres), at ``com_height_m`` above the ground.
+
+Single support (``mode: single``), a time schedule on top of double
+support:
+
+1. ``shift_start_s`` -> ``shift_end_s``: the DCM reference moves by a
+   minimum-jerk quintic from the polygon centre to the centre of the
+   support sole (the right foot by default).
+2. ``unload_start_s`` -> ``unload_end_s``: the swing foot's contact weight
+   ramps 1 -> 0, capping its contact forces (rho upper bounds) so the load
+   moves to the support foot without a jump; at 0 its corners leave the QP
+   (bounded to zero) and the swing-foot task takes over.
+3. ``unload_end_s`` -> ``lift_end_s``: the swing sole rises
+   ``lift_height_m`` by a minimum-jerk quintic (Sec. 3.5.1), then holds.
+
+The references are a function of time and of the start pose only (the
+robot's map origin: the initial ``xy``/``yaw`` and ground height, the same
+assumption the estimator starts from), so the behaviour has no input and
+no algebraic loop.
+
+``add_whole_body_controller`` wires estimator -> behaviour -> WBC to the
+station; ``controller_metrics`` adds the Chapter 3 metrics to a run.
+"""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from thor_drake import conventions as cv
+from thor_drake.control import tasks
+from thor_drake.errors import ThorInputError
+
+GRAVITY = 9.81
+
+
+@dc.dataclass
+class StandConfig:
+    """The stand behaviour.
+
+    Attributes:
+        mode: "double" (balance on both feet) or "single" (shift, unload
+            and lift the other foot, then balance on ``support_foot``).
+        support_foot: "right" or "left" (single support).
+        com_height_m: DCM/CoM reference height above the ground (m); the
+            nominal crouch puts the CoM at 0.80 m (Sec. 4.6).
+        shift_start_s, shift_end_s: DCM shift over the support sole (s).
+        unload_start_s, unload_end_s: swing-foot contact weight ramp (s).
+        lift_end_s: the swing sole reaches ``lift_height_m`` (s).
+        lift_height_m: swing sole lift (m).
+    """
+    mode: str = "double"
+    support_foot: str = "right"
+    com_height_m: float = 0.80
+    shift_start_s: float = 0.5
+    shift_end_s: float = 2.0
+    unload_start_s: float = 1.8
+    unload_end_s: float = 2.2
+    lift_end_s: float = 3.0
+    lift_height_m: float = 0.05
+
+
+def validate_stand(s: StandConfig) -> StandConfig:
+    if s.mode not in ("double", "single"):
+        raise ThorInputError("controller.stand.mode must be 'double' or "
+                             f"'single', got {s.mode!r}")
+    if s.support_foot not in cv.FEET:
+        raise ThorInputError("controller.stand.support_foot must be 'left' "
+                             f"or 'right', got {s.support_foot!r}")
+    if not (s.com_height_m > 0.3):
+        raise ThorInputError("controller.stand.com_height_m must be > 0.3")
+    if not (0 <= s.shift_start_s <= s.shift_end_s
+            and s.unload_start_s <= s.unload_end_s <= s.lift_end_s
+            and s.shift_start_s <= s.unload_start_s):
+        raise ThorInputError(
+            "controller.stand: need 0 <= shift_start_s <= shift_end_s, "
+            "shift_start_s <= unload_start_s <= unload_end_s <= lift_end_s")
+    if not (0 <= s.lift_height_m < 0.3):
+        raise ThorInputError("controller.stand.lift_height_m must be in "
+                             "[0, 0.3)")
+    return s
+
+
+def initial_foot_poses(cm, q_joints, *, ground_height=0.0, xy=(0.0, 0.0),
+                       yaw=0.0):
+    """World poses (R, p) of the two ``*_sole_frame`` and the pelvis
+    rotation at the start pose (soles level on the ground)."""
+    from thor_drake import model
+
+    ctx = cm.plant.CreateDefaultContext()
+    model.set_standing_state(cm.plant, ctx, q_joints,
+                             ground_height=ground_height, xy=xy, yaw=yaw)
+    feet = []
+    for k in range(2):
+        X = cm.sole_frame[k].CalcPoseInWorld(ctx)
+        feet.append((X.rotation().matrix(), X.translation().copy()))
+    R_pelvis = cm.pelvis.EvalPoseInWorld(ctx).rotation().matrix()
+    return feet, R_pelvis
+
+
+def sole_center(R, p):
+    """World position of the sole centre (middle of the corner box)."""
+    from thor_drake.control.wbc import SOLE_CENTER_XY
+
+    return p + R @ np.array([SOLE_CENTER_XY[0], SOLE_CENTER_XY[1], 0.0])
+
+
+class StandBehavior(LeafSystem):
+    """Support state and task references of the stand behaviour.
+
+    .. pydrake_system::
+
+        name: StandBehavior
+        output_ports:
+        - task_references   (abstract TaskReferences)
+        - support_state     (2, contact weights [left, right])
+        - dcm_reference     (3)
+    """
+
+    def __init__(self, *, config: StandConfig, foot_poses, pelvis_R,
+                 q_reference, ground_height=0.0):
+        super().__init__()
+        validate_stand(config)
+        self._cfg = config
+        self._feet = foot_poses
+        self._pelvis_R = np.asarray(pelvis_R)
+        self._q = np.asarray(q_reference, float)
+        self._ground = float(ground_height)
+        self._omega = math.sqrt(GRAVITY / config.com_height_m)
+        centres = [sole_center(*f) for f in foot_poses]
+        self._c_double = 0.5 * (centres[0] + centres[1])
+        self._support = cv.FEET.index(config.support_foot)
+        self._c_single = centres[self._support]
+        self.DeclareAbstractOutputPort(
+            "task_references", lambda: AbstractValue.Make(self.references(
+                0.0)), self._calc_refs,
+            prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "support_state", 2,
+            lambda c, o: o.SetFromVector(self.support(c.get_time())),
+            prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "dcm_reference", 3,
+            lambda c, o: o.SetFromVector(self.references(
+                c.get_time()).dcm),
+            prerequisites_of_calc={self.time_ticket()})
+
+    def _calc_refs(self, context, output):
+        output.set_value(self.references(context.get_time()))
+
+    def support(self, t: float) -> np.ndarray:
+        s = self._cfg
+        w = np.ones(2)
+        if s.mode == "single":
+            swing = 1 - self._support
+            if t >= s.unload_end_s:
+                w[swing] = 0.0
+            elif t > s.unload_start_s:
+                w[swing] = (s.unload_end_s - t) / (s.unload_end_s
+                                                   - s.unload_start_s)
+        return w
+
+    def references(self, t: float) -> tasks.TaskReferences:
+        s = self._cfg
+        z = self._ground + s.com_height_m
+        c0 = self._c_double.copy()
+        c0[2] = z
+        if s.mode == "single":
+            c1 = self._c_single.copy()
+            c1[2] = z
+            dcm, dcm_dot, _ = tasks.min_jerk(t, s.shift_start_s,
+                                             s.shift_end_s, c0, c1)
+        else:
+            dcm, dcm_dot = c0, np.zeros(3)
+        fp = np.array([f[1] for f in self._feet])
+        fv = np.zeros((2, 3))
+        fa = np.zeros((2, 3))
+        if s.mode == "single":
+            swing = 1 - self._support
+            p1 = fp[swing] + np.array([0.0, 0.0, s.lift_height_m])
+            fp[swing], fv[swing], fa[swing] = tasks.min_jerk(
+                t, s.unload_end_s, s.lift_end_s, fp[swing], p1)
+        n = cv.NUM_CONTROLLED
+        z3 = np.zeros(3)
+        return tasks.TaskReferences(
+            support=self.support(t), dcm=dcm, dcm_dot=dcm_dot,
+            omega=self._omega, omega_dot=0.0, foot_p=fp, foot_v=fv,
+            foot_a=fa, foot_R=np.array([f[0] for f in self._feet]),
+            foot_w=np.zeros((2, 3)), foot_wd=np.zeros((2, 3)),
+            pelvis_R=self._pelvis_R, pelvis_w=z3, pelvis_wd=z3,
+            q=self._q, qd=np.zeros(n), qdd=np.zeros(n))
+
+
+# ---------------------------------------------------------------------------
+# Recipe
+# ---------------------------------------------------------------------------
+def add_whole_body_controller(builder, station, info, scenario):
+    """Estimator (Sec. 3.6.2) -> stand behaviour -> WBC (Sec. 3.4) ->
+    station setpoints.  Returns the systems by name."""
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from thor_drake import model
+    from thor_drake.control.wbc import (ControllerModel, WholeBodyController,
+                                        validate_config)
+    from thor_drake.estimation.state_estimator import StateEstimator
+
+    cfg = validate_config(scenario.controller)
+    if not cfg.estimator.rate_hz > 0:
+        raise ThorInputError("controller.estimator.rate_hz must be > 0")
+    s = scenario
+    ground = info.terrain.height_at(*s.initial.xy_m)
+    cm = ControllerModel()
+    q_nom = model.nominal_joint_positions(s.initial.crouch_rad)
+    feet, R_pelvis = initial_foot_poses(
+        cm, q_nom, ground_height=ground, xy=s.initial.xy_m,
+        yaw=s.initial.yaw_rad)
+    est = builder.AddSystem(StateEstimator(
+        config=cfg.estimator, controller_model=cm, ground_height=ground,
+        xy=s.initial.xy_m))
+    est.set_name("state_estimator")
+    beh = builder.AddSystem(StandBehavior(
+        config=cfg.stand, foot_poses=feet, pelvis_R=R_pelvis,
+        q_reference=q_nom, ground_height=ground))
+    beh.set_name("stand_behavior")
+    wbc = builder.AddSystem(WholeBodyController(
+        config=cfg, controller_model=cm, q_initial=q_nom))
+    wbc.set_name("wbc")
+    for name in ("joint_position_measured", "joint_velocity_estimated",
+                 "imu_orientation", "imu_angular_velocity"):
+        builder.Connect(station.GetOutputPort(name), est.GetInputPort(name))
+    builder.Connect(beh.GetOutputPort("support_state"),
+                    est.GetInputPort("support_state"))
+    builder.Connect(wbc.GetOutputPort("qdd_optimized"),
+                    est.GetInputPort("qdd_optimized"))
+    builder.Connect(est.GetOutputPort("state_estimated"),
+                    wbc.GetInputPort("state_estimated"))
+    builder.Connect(beh.GetOutputPort("task_references"),
+                    wbc.GetInputPort("task_references"))
+    for name in ("joint_position_desired", "joint_velocity_desired",
+                 "joint_torque_feedforward", "joint_stiffness",
+                 "joint_damping"):
+        builder.Connect(wbc.GetOutputPort(name), station.GetInputPort(name))
+    period = 1.0 / cfg.rate_hz
+    for port, name in (("solve_status", "log_wbc_status"),
+                       ("wbc_log", "log_wbc"),
+                       ("cop_optimized", "log_wbc_cop")):
+        lg = LogVectorOutput(wbc.GetOutputPort(port), builder, period)
+        lg.set_name(name)
+    lg = LogVectorOutput(beh.GetOutputPort("support_state"), builder, period)
+    lg.set_name("log_support")
+    return {"estimator": est, "behavior": beh, "wbc": wbc}
+
+
+# ---------------------------------------------------------------------------
+# Metrics
+# ---------------------------------------------------------------------------
+def signed_distance_to_polygon(p, vertices) -> float:
+    """Distance of ``p`` to the boundary of the convex hull of
+    ``vertices`` (2-D), positive inside, negative outside."""
+    from scipy.spatial import ConvexHull
+
+    pts = np.asarray(vertices, float)
+    hull = ConvexHull(pts)
+    # hull.equations: n . x + d <= 0 inside, |n| = 1.
+    d = hull.equations[:, :2] @ np.asarray(p, float) + hull.equations[:, 2]
+    if np.all(d <= 0):
+        return float(-np.max(d))
+    # Outside: distance to the polygon (nearest edge segment).
+    best = np.inf
+    V = pts[hull.vertices]
+    for i in range(len(V)):
+        a, b = V[i], V[(i + 1) % len(V)]
+        ab = b - a
+        s = np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0)
+        best = min(best, np.linalg.norm(p - (a + s * ab)))
+    return -float(best)
+
+
+def foot_cop(wrench, depth=0.035):
+    """CoP in the sole frame at the sole bottom (z = -depth below the F/T
+    sensor) from the measured [torque; force] at the sensor."""
+    tx, ty, _, fx, fy, fz = wrench
+    return np.array([(-ty - depth * fx) / fz, (tx - depth * fy) / fz,
+                     -depth])
+
+
+def _find(diagram, name):
+    try:
+        return diagram.GetSubsystemByName(name)
+    except RuntimeError:
+        return None
+
+
+def controller_metrics(built, root_context) -> dict:
+    """The Chapter 3 metrics of a run with the whole-body controller;
+    {} without one.  DCM error against the true state (cheat), CoP from the
+    F/T-measured wrenches."""
+    from thor_drake.control.wbc import SOLE_CORNERS, STATUS_OK
+
+    d = built.diagram
+    log_status = _find(d, "log_wbc_status")
+    if log_status is None:
+        return {}
+    s = built.scenario
+    plant = built.info.plant
+    robot = built.info.robot_instance
+    st = log_status.FindLog(root_context)
+    status = st.data()
+    wlog = _find(d, "log_wbc").FindLog(root_context)
+    out = {}
+    ok = status[0] == STATUS_OK
+    ms = status[1][ok] if status.size else np.array([])
+    out["qp_solve_ms_median"] = float(np.median(ms)) if ms.size else None
+    out["qp_solve_ms_p99"] = float(np.percentile(ms, 99)) if ms.size \
+        else None
+    wbc = _find(d, "wbc")
+    final = wbc.GetOutputPort("solve_status").Eval(
+        wbc.GetMyContextFromRoot(root_context))
+    out["qp_failures"] = int(final[2])
+    out["qp_ticks"] = int(final[3])
+    codes = status[0].astype(int) if status.size else np.array([], int)
+    out["qp_status_counts"] = {str(c): int(np.sum(codes == c))
+                               for c in np.unique(codes)}
+    # DCM error vs the true state.
+    xs = built.loggers["state"].FindLog(root_context)
+    t = xs.sample_times()
+    X = xs.data()
+    ctx = plant.CreateDefaultContext()
+    tw = wlog.sample_times()
+    W = wlog.data()
+    settle = s.metrics.settle_time_s
+    err, err_t, err_xy = [], [], []
+    soles = [plant.GetBodyByName(cv.SOLE_BODIES[f], robot) for f in cv.FEET]
+    X_soles = []
+    for i in range(X.shape[1]):
+        plant.SetPositionsAndVelocities(ctx, X[:, i])
+        X_soles.append([plant.EvalBodyPoseInWorld(ctx, b) for b in soles])
+        if not tw.size or t[i] < tw[0]:
+            continue
+        j = np.searchsorted(tw, t[i], side="right") - 1
+        omega = W[14, j]
+        if not omega > 0:
+            continue
+        com = plant.CalcCenterOfMassPositionInWorld(ctx, [robot])
+        comd = plant.CalcCenterOfMassTranslationalVelocityInWorld(ctx,
+                                                                  [robot])
+        e = com + comd / omega - W[0:3, j]
+        err.append(np.linalg.norm(e))
+        err_xy.append(np.linalg.norm(e[0:2]))
+        err_t.append(t[i])
+    err, err_t, err_xy = map(np.asarray, (err, err_t, err_xy))
+    steady = err_t >= settle
+    if steady.any():
+        out["dcm_error_rms_m"] = float(np.sqrt(np.mean(err[steady] ** 2)))
+        out["dcm_error_max_m"] = float(np.max(err[steady]))
+        out["dcm_error_xy_rms_m"] = float(np.sqrt(np.mean(
+            err_xy[steady] ** 2)))
+        out["dcm_error_final_m"] = float(err[-1])
+    else:
+        out["dcm_error_rms_m"] = out["dcm_error_max_m"] = None
+    if s.push is not None and err.size:
+        end = s.push.time_s + s.push.duration_s
+        after = err_t >= s.push.time_s
+        big = after & (err > 0.01)
+        out["push_impulse_ns"] = float(np.linalg.norm(s.push.force_n)
+                                       * s.push.duration_s)
+        out["dcm_error_push_max_m"] = float(np.max(err[after])) \
+            if after.any() else None
+        out["dcm_recovery_time_s"] = (float(max(err_t[big].max() - end,
+                                                0.0)) if big.any()
+                                      else 0.0)
+        out["dcm_recovered"] = bool(after.any() and err_t[-1] > end
+                                    and err[-1] <= 0.01)
+    # CoP from the F/T sensors, inside the support polygon.
+    wl = built.loggers["wrench_left"].FindLog(root_context)
+    wr = built.loggers["wrench_right"].FindLog(root_context)
+    tf = wl.sample_times()
+    mass = plant.CalcTotalMass(ctx, [robot])
+    margins = []
+    Wl, Wr = wl.data(), wr.data()
+    for i in range(len(tf)):
+        if tf[i] < settle:
+            continue
+        k = min(np.searchsorted(t, tf[i]), len(X_soles) - 1)
+        wrenches = (Wl[:, i], Wr[:, i])
+        fz = np.array([w[5] for w in wrenches])
+        if fz.sum() < 0.5 * mass * GRAVITY:
+            continue
+        active = fz > 20.0
+        num = np.zeros(2)
+        verts = []
+        for f in range(2):
+            if not active[f]:
+                continue
+            Xs = X_soles[k][f]
+            p = Xs.multiply(foot_cop(wrenches[f]))
+            num += fz[f] * p[0:2]
+            c = Xs.multiply(SOLE_CORNERS)
+            verts += list(c[0:2].T)
+        cop = num / fz[active].sum()
+        margins.append(signed_distance_to_polygon(cop, verts))
+    out["cop_margin_min_m"] = float(np.min(margins)) if margins else None
+    return out

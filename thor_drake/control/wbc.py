@@ -1,0 +1,1011 @@
+"""Whole-body QP controller (dissertation Sec. 3.4, eqs. 3.11-3.18).
+
+Decision variables x = [qdd (36); rho (32)]: the controller model's
+generalized accelerations (floating base [w; v] in world, then the 30 joints
+in the plant's v order) and 4 friction-pyramid coefficients per contact
+point for the 8 sole corners (4 per foot, all always present; inactive ones
+are bounded to zero).
+
+    min  sum_t || C_t (b_t - Jdot_t v - J_t qdd) ||^2
+         + lambda_qdd ||qdd||^2 + lambda_rho ||rho||^2          # (eq. 3.12)
+    s.t. A qdd + Adot v = sum_c W_c beta_c rho_c + w_g           # (eq. 3.13)
+         q_lo <= q + T v + T^2/2 qdd <= q_hi   (joints, T=0.15 s) # (eq. 3.14)
+         tau_lo <= tau(qdd, rho) <= tau_hi                        # (eq. 3.15)
+         |J_l^-T tau| <= f_max for the 4 parallel hip/ankle pairs
+         0 <= rho (<= 0 for inactive contacts)                    # (eq. 3.16)
+
+with tau from the lower 30 rows of eq. 3.18,
+tau = [M qdd + C - sum_c J_c^T beta_c rho_c]_actuated (no torque
+variables).  The program is built once as a Drake MathematicalProgram
+and its coefficients are updated in place every tick (UpdateCoefficients /
+set_bounds); the solver is a config choice (OSQP, Clarabel, or the dense
+proxsuite / quadprog solvers fed from the program's own matrices).
+
+Centroidal momentum (Drake order h = [k; l] about the CoM, world axes):
+A = X M[0:6, :] with X = [[I, -[r]x], [0, I]], r = p_com - p_pelvis
+(PYDRAKE_NOTES Sec. 4), and Adot v = X (C(q, v) v)[0:6]: the rate of the
+centroidal momentum at qdd = 0 is the total external wrench needed, i.e. the
+top six rows of the equations of motion shifted to the CoM.  So eq. 3.13 is
+exactly the floating-base rows of eq. 3.1 and the eq. 3.18 torques are the
+plant's inverse dynamics (tests/test_wbc.py checks both).
+
+Friction pyramid (eq. 3.11): beta_c columns (n + mu t_i) / sqrt(1 + mu^2)
+with n = world z (flat support surface) and t_i = +-x, +-y: inscribed in
+the Coulomb cone.
+
+Contact points: the four corners of each sole's bottom face (x in
+{-0.09, 0.16}, y in {-0.07, 0.07} in the sole body frame, z = -0.035: the
+``*_sole_frame`` plane, where the corner spheres touch the ground), so the
+optimized wrench acts where the real contact forces act.
+
+Safe fallback (documented, counted): if the estimated state is not finite,
+the solver fails, or its output is not finite, the controller outputs the
+last good torques decaying to zero with time constant
+``fallback_decay_s``, while the station's low-level joint damping stays on
+("decaying to damping"); the QP coefficients are never updated with NaN.
+A NaN torque is never output.
+"""
+
+import dataclasses as dc
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from thor_drake import conventions as cv
+from thor_drake.control.stand import StandConfig
+from thor_drake.errors import ThorInputError
+from thor_drake.estimation.state_estimator import KalmanEstimator
+
+GRAVITY = 9.81
+SOLVERS = ("osqp", "clarabel", "proxsuite", "quadprog")
+NUM_CONTACTS = 8
+BASIS = 4
+#: Sole-corner contact points in the sole body frame (m); the sole bottom
+#: (``*_sole_frame``) is 0.035 m below the sole body origin (the F/T sensor).
+SOLE_CORNERS = np.array([[-0.09, -0.07, -0.035], [-0.09, 0.07, -0.035],
+                         [0.16, -0.07, -0.035], [0.16, 0.07, -0.035]]).T
+SOLE_DEPTH = 0.035
+#: Sole centre (x, y) in the sole frame: the middle of the corner rectangle.
+SOLE_CENTER_XY = np.array([0.035, 0.0])
+
+# Status codes of the ``solve_status`` output.
+STATUS_OK = 0
+STATUS_SOLVER_FAILED = 1
+STATUS_BAD_STATE = 2
+STATUS_BAD_OUTPUT = 3
+
+
+@dc.dataclass
+class WbcWeights:
+    """Task weights (diagonal of Q_b = C_b^T C_b, eq. 3.12).
+
+    Defaults: Table 3.1.  ``head`` is not in Table 3.1 (THOR's head is not
+    a whole-body task): it takes the arm weight.  The regularisation
+    weights are not in the dissertation; they only have to make the QP
+    strictly convex (Sec. 3.4.3) without biasing the tasks:
+
+    * ``qdd_regularization`` 1e-4 (rad/s^2)^-2: the leg joints have no
+      task of their own; 1e-4 against the 1e4 contact weight and the 10 N^-2
+      momentum weight (with A entries ~ 60 kg m) keeps the bias on any task
+      below 1e-6 of its weight.
+    * ``rho_regularization`` 1e-6 N^-2: spreads the contact forces over the
+      corners (the internal force distribution is otherwise free).  At a
+      static state it lowers the net normal force by a relative
+      lambda_rho (1 + mu^2) / (N_b w_l) (N_b = 32 bases, w_l = 10), i.e.
+      4e-9 (tests/test_wbc.py derives and checks it).
+    """
+    linear_momentum: float = 10.0      # Table 3.1 (l_dot, N)
+    angular_momentum: float = 1.0      # Table 3.1 (k_dot, N m)
+    arms: float = 6.0                  # Table 3.1
+    waist: float = 100.0               # Table 3.1
+    head: float = 6.0
+    contact_points: float = 10000.0    # Table 3.1
+    swing_foot_linear: float = 1000.0  # Table 3.1
+    swing_foot_angular: float = 1000.0  # Table 3.1
+    pelvis_angular: float = 30.0       # Table 3.1
+    qdd_regularization: float = 1e-4
+    rho_regularization: float = 1e-6
+
+
+@dc.dataclass
+class WbcGains:
+    """Task-controller gains (eqs. 3.21, 3.22).  Defaults: Table 3.1, and the
+    integral gains quoted in Sec. 3.7 (swing foot linear and angular
+    diag(100, 100, 100), pelvis angular diag(50, 50, 30)).  The head takes
+    the arm gains (not in Table 3.1).  Contact points: K = B = 0
+    (Table 3.1), i.e. desired acceleration zero.
+    """
+    arms_kp: float = 15.0
+    arms_kd: float = 10.0
+    waist_kp: float = 40.0
+    waist_kd: float = 20.0
+    head_kp: float = 15.0
+    head_kd: float = 10.0
+    swing_foot_kp_linear: list[float] = dc.field(
+        default_factory=lambda: [150.0, 150.0, 200.0])
+    swing_foot_kd_linear: list[float] = dc.field(
+        default_factory=lambda: [20.0, 20.0, 20.0])
+    swing_foot_ki_linear: list[float] = dc.field(
+        default_factory=lambda: [100.0, 100.0, 100.0])
+    swing_foot_kp_angular: list[float] = dc.field(
+        default_factory=lambda: [100.0, 100.0, 100.0])
+    swing_foot_kd_angular: list[float] = dc.field(
+        default_factory=lambda: [10.0, 10.0, 20.0])
+    swing_foot_ki_angular: list[float] = dc.field(
+        default_factory=lambda: [100.0, 100.0, 100.0])
+    pelvis_kp_angular: list[float] = dc.field(
+        default_factory=lambda: [70.0, 70.0, 30.0])
+    pelvis_kd_angular: list[float] = dc.field(
+        default_factory=lambda: [30.0, 30.0, 15.0])
+    pelvis_ki_angular: list[float] = dc.field(
+        default_factory=lambda: [50.0, 50.0, 30.0])
+    #: Anti-windup: every integral state is clamped to this (m or rad s).
+    integral_limit: float = 0.05
+
+
+@dc.dataclass
+class LowLevelGains:
+    """What the controller sends to the station besides the feedforward
+    torque: the joint damping B about the velocity setpoint
+    (v_est + qdd T_wbc / 2) and stiffness K about the estimated position.
+    With ideal explicit 500 Hz actuation, B T / I must stay well below 2
+    (JointGains docstring): the ankle drives the foot (I ~ 0.005 kg m^2,
+    B <= 1 gives 0.4), the wrist and head ~ 0.002 kg m^2.  Stiffness is
+    zero: the QP torque does the work (Sec. 3.6.1: "low-gain velocity
+    feedback").
+    """
+    leg_damping: float = 5.0       # hip yaw/roll/pitch, knee
+    ankle_damping: float = 1.0
+    waist_damping: float = 5.0
+    arm_damping: float = 1.0
+    wrist_damping: float = 0.1
+    head_damping: float = 0.1
+    stiffness: float = 0.0
+
+
+@dc.dataclass
+class WholeBodyQp:
+    """The whole-body QP controller with the stand behaviour (Ch. 3).
+
+    Attributes:
+        rate_hz: controller rate (Hz): 150 on THOR (Sec. 3.6), 200 in the
+            Ch. 4 simulations.
+        solver: "osqp" (Drake's OSQP, default), "clarabel", "proxsuite" or
+            "quadprog" (dense solvers fed from the program's own matrices;
+            optional packages, see ``pip install .[bench]``).
+        solver_tolerance: absolute/relative tolerance of OSQP, Clarabel
+            and proxsuite.
+        solver_max_iter: iteration cap (OSQP/Clarabel).
+        friction_coefficient: mu of the friction pyramid (eq. 3.11); 0.6,
+            below the cement's 0.8, for margin.
+        joint_range_horizon_s: T of eq. 3.14 (Sec. 3.4.4: 0.15 s).
+        torque_limit_scale: multiplies the joint effort limits of eq. 3.15
+            (1; a test sets it below the gravity load).
+        actuator_force_limit_n: f_max of the parallel hip/ankle SEAs
+            (Table 2.2: 2225 N peak).  Inf disables those rows.
+        dcm_kp: DCM proportional gain k_xi [x, y, z] (Sec. 3.7: 2.5
+            horizontal, 7.5 vertical).
+        dcm_ki: DCM integral gain k_Xi (Sec. 3.7: 0.75).
+        angular_momentum_damping: b_k of eq. 3.20 (1/s).  Not given by the
+            dissertation (Table 3.1 lists no gain for k_dot); 1 /s lets the
+            angular momentum generated by a push decay over ~1 s without
+            fighting the linear objective (weighted 10x higher).
+        fallback_decay_s: time constant of the fallback torque decay (s).
+        weights: task weights (Table 3.1).
+        gains: task gains (Table 3.1, Sec. 3.7).
+        low_level: damping/stiffness sent to the station.
+        estimator: the state estimator (Sec. 3.6.2).
+        stand: the stand behaviour.
+    """
+    rate_hz: float = 150.0
+    solver: str = "osqp"
+    solver_tolerance: float = 1e-5
+    solver_max_iter: int = 4000
+    friction_coefficient: float = 0.6
+    joint_range_horizon_s: float = 0.15
+    torque_limit_scale: float = 1.0
+    actuator_force_limit_n: float = 2225.0
+    dcm_kp: list[float] = dc.field(default_factory=lambda: [2.5, 2.5, 7.5])
+    dcm_ki: list[float] = dc.field(default_factory=lambda: [0.75, 0.75,
+                                                            0.75])
+    angular_momentum_damping: float = 1.0
+    fallback_decay_s: float = 0.1
+    weights: WbcWeights = dc.field(default_factory=WbcWeights)
+    gains: WbcGains = dc.field(default_factory=WbcGains)
+    low_level: LowLevelGains = dc.field(default_factory=LowLevelGains)
+    estimator: KalmanEstimator = dc.field(default_factory=KalmanEstimator)
+    stand: StandConfig = dc.field(default_factory=StandConfig)
+
+
+def validate_config(cfg: WholeBodyQp) -> WholeBodyQp:
+    """Range checks (ThorInputError names the field)."""
+    def pos(name, v):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ThorInputError(f"controller.{name} must be > 0, got {v!r}")
+
+    def nonneg(name, v):
+        if not (isinstance(v, (int, float)) and not math.isnan(v)
+                and v >= 0):
+            raise ThorInputError(f"controller.{name} must be >= 0, got "
+                                 f"{v!r}")
+    pos("rate_hz", cfg.rate_hz)
+    if cfg.solver not in SOLVERS:
+        raise ThorInputError(f"controller.solver must be one of {SOLVERS}, "
+                             f"got {cfg.solver!r}")
+    pos("solver_tolerance", cfg.solver_tolerance)
+    pos("solver_max_iter", cfg.solver_max_iter)
+    pos("friction_coefficient", cfg.friction_coefficient)
+    pos("joint_range_horizon_s", cfg.joint_range_horizon_s)
+    nonneg("torque_limit_scale", cfg.torque_limit_scale)
+    pos("actuator_force_limit_n", cfg.actuator_force_limit_n)
+    nonneg("angular_momentum_damping", cfg.angular_momentum_damping)
+    pos("fallback_decay_s", cfg.fallback_decay_s)
+    for name in ("dcm_kp", "dcm_ki"):
+        v = getattr(cfg, name)
+        if len(v) != 3 or not all(math.isfinite(x) and x >= 0 for x in v):
+            raise ThorInputError(f"controller.{name} must be 3 gains >= 0")
+    for f in dc.fields(WbcWeights):
+        nonneg(f"weights.{f.name}", getattr(cfg.weights, f.name))
+    pos("weights.qdd_regularization", cfg.weights.qdd_regularization)
+    pos("weights.rho_regularization", cfg.weights.rho_regularization)
+    for f in dc.fields(WbcGains):
+        v = getattr(cfg.gains, f.name)
+        for x in (v if isinstance(v, list) else [v]):
+            nonneg(f"gains.{f.name}", x)
+        if isinstance(v, list) and len(v) != 3:
+            raise ThorInputError(f"controller.gains.{f.name} must have 3 "
+                                 "entries")
+    for f in dc.fields(LowLevelGains):
+        nonneg(f"low_level.{f.name}", getattr(cfg.low_level, f.name))
+    return cfg
+
+
+def friction_basis(mu: float) -> np.ndarray:
+    """beta_c (3 x 4) of eq. 3.11: unit edges of the inscribed pyramid."""
+    n = np.array([0.0, 0.0, 1.0])
+    cols = [n + mu * t for t in (np.array([1.0, 0, 0]),
+                                 np.array([-1.0, 0, 0]),
+                                 np.array([0, 1.0, 0]),
+                                 np.array([0, -1.0, 0]))]
+    return np.array(cols).T / math.sqrt(1.0 + mu * mu)
+
+
+def skew(r) -> np.ndarray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]],
+                     [-r[1], r[0], 0.0]])
+
+
+# ---------------------------------------------------------------------------
+# Controller model: dynamics terms at the estimated state
+# ---------------------------------------------------------------------------
+@dataclass
+class DynamicsTerms:
+    """Everything the QP needs at one state (controller model, world)."""
+    M: np.ndarray            # (36, 36)
+    C: np.ndarray            # (36,) C(q, v) v - tau_g  (eq. 3.1's C)
+    A: np.ndarray            # (6, 36) centroidal momentum matrix [k; l]
+    Adot_v: np.ndarray       # (6,)
+    h: np.ndarray            # (6,) A v
+    com: np.ndarray          # (3,)
+    com_dot: np.ndarray      # (3,)
+    Jc: np.ndarray           # (24, 36) corner Jacobians (left 4, right 4)
+    Jcdot_v: np.ndarray      # (24,)
+    p_corners: np.ndarray    # (8, 3) corner positions in world
+    J_foot: list             # 2 x (6, 36) sole-frame origin [w; v]
+    Jdot_v_foot: list        # 2 x (6,)
+    X_foot: list             # 2 x (R (3x3), p (3,)) sole_frame pose
+    V_foot: list             # 2 x (6,) [w; v]
+    R_pelvis: np.ndarray     # (3, 3)
+    q: np.ndarray            # (30,) joint positions, port order
+    v: np.ndarray            # (36,) generalized velocity
+    qj: np.ndarray           # (30,) joint velocities, port order
+
+
+class ControllerModel:
+    """The 30-actuated controller model (hands welded, nv 36) and its
+    context, used as a per-call cache only (set from the given state on
+    every call)."""
+
+    def __init__(self):
+        from pydrake.multibody.plant import MultibodyPlant
+
+        from thor_drake import model
+
+        self.plant = MultibodyPlant(0.0)
+        model.add_thor(self.plant, "controller")
+        self.plant.Finalize()
+        self.context = self.plant.CreateDefaultContext()
+        self.joint_map = model.JointMap.make(self.plant)
+        p = self.plant
+        self.nq, self.nv = p.num_positions(), p.num_velocities()
+        self.pelvis = p.GetBodyByName(cv.PELVIS_BODY)
+        self.base_v = self.pelvis.floating_velocities_start_in_v()
+        self.base_q = self.pelvis.floating_positions_start()
+        if self.base_v != 0:
+            raise ThorInputError("controller model: base velocities must "
+                                 "come first")
+        self.sole_body = [p.GetBodyByName(cv.SOLE_BODIES[f]).body_frame()
+                          for f in cv.FEET]
+        self.sole_frame = [p.GetFrameByName(f"{cv.SOLE_BODIES[f]}_frame")
+                           for f in cv.FEET]
+        self.mass = p.CalcTotalMass(self.context)
+        self.qi = self.joint_map.q_index
+        self.vi = self.joint_map.v_index
+        self.effort = self.joint_map.effort.copy()
+        self.lower = self.joint_map.lower.copy()
+        self.upper = self.joint_map.upper.copy()
+
+    def default_state(self, q_joints=None) -> np.ndarray:
+        """Standing state (soles at z = 0) in the controller model's x."""
+        from thor_drake import model
+
+        ctx = self.plant.CreateDefaultContext()
+        model.set_standing_state(self.plant, ctx, q_joints)
+        return self.plant.GetPositionsAndVelocities(ctx).copy()
+
+    def terms(self, x: np.ndarray) -> DynamicsTerms:
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        p, ctx = self.plant, self.context
+        kV = JacobianWrtVariable.kV
+        W = p.world_frame()
+        p.SetPositionsAndVelocities(ctx, x)
+        v = x[self.nq:]
+        M = p.CalcMassMatrix(ctx)
+        Cv = p.CalcBiasTerm(ctx)
+        C = Cv - p.CalcGravityGeneralizedForces(ctx)
+        com = p.CalcCenterOfMassPositionInWorld(ctx)
+        com_dot = p.CalcCenterOfMassTranslationalVelocityInWorld(ctx)
+        X_WP = self.pelvis.EvalPoseInWorld(ctx)
+        r = com - X_WP.translation()
+        X = np.eye(6)
+        X[0:3, 3:6] = -skew(r)
+        A = X @ M[0:6, :]
+        Adot_v = X @ Cv[0:6]
+        Jc, Jcd, pc = [], [], []
+        J_foot, Jd_foot, X_foot, V_foot = [], [], [], []
+        for k in range(2):
+            fb = self.sole_body[k]
+            Jc.append(p.CalcJacobianTranslationalVelocity(
+                ctx, kV, fb, SOLE_CORNERS, W, W))
+            Jcd.append(p.CalcBiasTranslationalAcceleration(
+                ctx, kV, fb, SOLE_CORNERS, W, W).T.reshape(-1))
+            X_WS = fb.CalcPoseInWorld(ctx)
+            pc.append((X_WS.rotation().matrix() @ SOLE_CORNERS).T
+                      + X_WS.translation())
+            sf = self.sole_frame[k]
+            J6 = p.CalcJacobianSpatialVelocity(ctx, kV, sf, np.zeros(3), W, W)
+            a = p.CalcBiasSpatialAcceleration(ctx, kV, sf, np.zeros(3), W, W)
+            J_foot.append(J6)
+            Jd_foot.append(np.concatenate([a.rotational(),
+                                           a.translational()]))
+            X_WF = sf.CalcPoseInWorld(ctx)
+            X_foot.append((X_WF.rotation().matrix(), X_WF.translation()))
+            V_foot.append(J6 @ v)
+        return DynamicsTerms(
+            M=M, C=C, A=A, Adot_v=Adot_v, h=A @ v, com=com, com_dot=com_dot,
+            Jc=np.vstack(Jc), Jcdot_v=np.concatenate(Jcd),
+            p_corners=np.vstack(pc), J_foot=J_foot, Jdot_v_foot=Jd_foot,
+            X_foot=X_foot, V_foot=V_foot,
+            R_pelvis=X_WP.rotation().matrix(), q=x[self.qi].copy(), v=v,
+            qj=v[self.vi].copy())
+
+
+# ---------------------------------------------------------------------------
+# The QP
+# ---------------------------------------------------------------------------
+@dataclass
+class WbcSolution:
+    """One QP solution.  ``f`` is (8, 3) world contact forces."""
+    success: bool
+    qdd: np.ndarray
+    rho: np.ndarray
+    f: np.ndarray
+    tau: np.ndarray
+    solve_s: float
+    status: str
+
+
+class WbcProblem:
+    """The QP of eqs. 3.12-3.16, built once, updated in place per tick.
+
+    Usage: ``update(terms, task_rows, contact_upper)`` then ``solve()``.
+    ``task_rows`` is a list of (J (k x 36), r (k,), w (k,)) with
+    r = b - Jdot v (eq. 3.17): the cost is sum w (r - J qdd)^2.
+    """
+
+    def __init__(self, cfg: WholeBodyQp, cm: ControllerModel):
+        from pydrake.solvers import MathematicalProgram
+
+        self.cfg = cfg
+        self.cm = cm
+        nv = cm.nv
+        self.nv = nv
+        self.nx = nv + NUM_CONTACTS * BASIS
+        self.beta = friction_basis(cfg.friction_coefficient)
+        # Block-diagonal basis for all 8 points: (24, 32).
+        self.Beta = np.kron(np.eye(NUM_CONTACTS), self.beta)
+        self.prog = MathematicalProgram()
+        self.x = self.prog.NewContinuousVariables(self.nx, "x")
+        nx = self.nx
+        self.cost = self.prog.AddQuadraticCost(
+            np.eye(nx), np.zeros(nx), self.x, is_convex=True)
+        self.eq = self.prog.AddLinearEqualityConstraint(
+            np.zeros((6, nx)), np.zeros(6), self.x)
+        # Actuator-force rows for the parallel pairs (hip yaw-roll, ankle
+        # pitch-roll) from the SEA mechanism geometry.
+        self.pairs = self._parallel_pairs()
+        self.n_ineq = cv.NUM_CONTROLLED + 2 * len(self.pairs)
+        self.lin = self.prog.AddLinearConstraint(
+            np.zeros((self.n_ineq, nx)), np.full(self.n_ineq, -np.inf),
+            np.full(self.n_ineq, np.inf), self.x)
+        self.box = self.prog.AddBoundingBoxConstraint(
+            np.full(nx, -np.inf), np.full(nx, np.inf), self.x)
+        self.last_x = None
+        self._setup_solver()
+        self.terms = None
+        self.leg_actuation = None
+        try:
+            from thor_drake.actuation.mechanisms import make_leg_actuation
+
+            self.leg_actuation = make_leg_actuation()
+        except Exception:  # pragma: no cover - module being written
+            self.leg_actuation = None
+
+    def _parallel_pairs(self):
+        """[(port index a, port index b)] of the parallel pairs."""
+        out = []
+        if not math.isfinite(self.cfg.actuator_force_limit_n):
+            return out
+        for name, (a, b) in cv.PARALLEL_PAIRS.items():
+            out.append((cv.index_of(a), cv.index_of(b)))
+        return out
+
+    def _setup_solver(self):
+        from pydrake.solvers import (ClarabelSolver, OsqpSolver,
+                                     SolverOptions)
+
+        cfg = self.cfg
+        self.options = SolverOptions()
+        self.dense = None
+        if cfg.solver == "osqp":
+            self.solver = OsqpSolver()
+            sid = self.solver.solver_id()
+            for k, v in (("eps_abs", cfg.solver_tolerance),
+                         ("eps_rel", cfg.solver_tolerance),
+                         ("max_iter", int(cfg.solver_max_iter)),
+                         ("polishing", 1)):
+                self.options.SetOption(sid, k, v)
+        elif cfg.solver == "clarabel":
+            self.solver = ClarabelSolver()
+            sid = self.solver.solver_id()
+            for k in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+                self.options.SetOption(sid, k, cfg.solver_tolerance)
+            self.options.SetOption(sid, "max_iter",
+                                   int(cfg.solver_max_iter))
+        else:
+            self.solver = None
+            try:
+                if cfg.solver == "proxsuite":
+                    import proxsuite  # noqa: F401
+                else:
+                    import quadprog  # noqa: F401
+            except ImportError:
+                raise ThorInputError(
+                    f"controller.solver {cfg.solver!r} needs the optional "
+                    f"package {cfg.solver} (pip install .[bench])") from None
+
+    # -- matrices ----------------------------------------------------------
+    def contact_wrench_map(self, terms: DynamicsTerms) -> np.ndarray:
+        """G (6 x 32): sum_c W_c beta_c rho_c about the CoM, [k; l]."""
+        G = np.zeros((6, NUM_CONTACTS * BASIS))
+        for c in range(NUM_CONTACTS):
+            r = terms.p_corners[c] - terms.com
+            cols = slice(BASIS * c, BASIS * (c + 1))
+            G[0:3, cols] = skew(r) @ self.beta
+            G[3:6, cols] = self.beta
+        return G
+
+    def torque_map(self, terms: DynamicsTerms):
+        """(T_q, T_rho, t0): tau = T_q qdd + T_rho rho + t0 (eq. 3.18)."""
+        vi = self.cm.vi
+        JcT_beta = terms.Jc.T @ self.Beta          # (36, 32)
+        return terms.M[vi, :], -JcT_beta[vi, :], terms.C[vi]
+
+    def update(self, terms: DynamicsTerms, task_rows, contact_upper):
+        """Writes every coefficient for this tick (no new program).
+
+        Args:
+            terms: dynamics terms at the estimated state.
+            task_rows: [(J, r, w)] (eq. 3.17 rows, r = b - Jdot v).
+            contact_upper: (8,) upper bound of each corner's rho entries
+                (0 for inactive corners).
+        """
+        cfg, cm, nv = self.cfg, self.cm, self.nv
+        self.terms = terms
+        w_rr = cfg.weights
+        J = np.vstack([t[0] for t in task_rows])
+        r = np.concatenate([t[1] for t in task_rows])
+        w = np.concatenate([t[2] for t in task_rows])
+        nx = self.nx
+        Q = np.zeros((nx, nx))
+        JW = J.T * w
+        Q[:nv, :nv] = 2.0 * (JW @ J) + 2.0 * w_rr.qdd_regularization * \
+            np.eye(nv)
+        Q[nv:, nv:] = 2.0 * w_rr.rho_regularization * np.eye(nx - nv)
+        b = np.zeros(nx)
+        b[:nv] = -2.0 * (JW @ r)
+        self.cost.evaluator().UpdateCoefficients(Q, b, 0.0, True)
+        # (eq. 3.13): A qdd - G rho = w_g - Adot v.
+        G = self.contact_wrench_map(terms)
+        Aeq = np.hstack([terms.A, -G])
+        w_g = np.array([0, 0, 0, 0, 0, -cm.mass * GRAVITY])
+        self.eq.evaluator().UpdateCoefficients(Aeq, w_g - terms.Adot_v)
+        # (eq. 3.15) via (eq. 3.18), and |J_l^-T tau| <= f_max.
+        Tq, Tr, t0 = self.torque_map(terms)
+        lim = cm.effort * cfg.torque_limit_scale
+        rows = [np.hstack([Tq, Tr])]
+        lo = [-lim - t0]
+        hi = [lim - t0]
+        if self.pairs:
+            Jinv_T = self._pair_inverse_transposes(terms.q)
+            fmax = cfg.actuator_force_limit_n
+            for (a, bb), Jit in zip(self.pairs, Jinv_T):
+                Tpair = np.vstack([rows[0][a], rows[0][bb]])
+                rows.append(Jit @ Tpair)
+                f0 = Jit @ np.array([t0[a], t0[bb]])
+                lo.append(-fmax - f0)
+                hi.append(fmax - f0)
+        self.lin.evaluator().UpdateCoefficients(
+            np.vstack(rows), np.concatenate(lo), np.concatenate(hi))
+        # (eq. 3.14) joint range, (eq. 3.16) rho >= 0.
+        T = cfg.joint_range_horizon_s
+        qdd_lo = (cm.lower - terms.q - T * terms.qj) * 2.0 / T ** 2
+        qdd_hi = (cm.upper - terms.q - T * terms.qj) * 2.0 / T ** 2
+        lb = np.full(nx, -np.inf)
+        ub = np.full(nx, np.inf)
+        lb[cm.vi] = qdd_lo
+        ub[cm.vi] = qdd_hi
+        lb[nv:] = 0.0
+        ub[nv:] = np.repeat(np.asarray(contact_upper, float), BASIS)
+        self.box.evaluator().set_bounds(lb, ub)
+
+    def _pair_inverse_transposes(self, q_ports):
+        """J_l^-T (2x2) per parallel pair at the current joint angles."""
+        out = []
+        if self.leg_actuation is None:
+            return [np.eye(2) * 0.0 for _ in self.pairs]
+        q12 = np.asarray(q_ports[:12], float)
+        J = self.leg_actuation.jacobian(q12)
+        for a, b in self.pairs:
+            Jp = J[np.ix_([a, b], [a, b])]
+            out.append(np.linalg.inv(Jp).T)
+        return out
+
+    # -- dense matrices from the program itself ------------------------------
+    def dense_matrices(self):
+        """(H, g, Aeq, beq, C, l, u, lb, ub) read back from the program's
+        bindings: 0.5 x'Hx + g'x, Aeq x = beq, l <= C x <= u,
+        lb <= x <= ub."""
+        c = self.cost.evaluator()
+        e = self.eq.evaluator()
+        li = self.lin.evaluator()
+        bb = self.box.evaluator()
+        return (c.Q(), c.b(), e.GetDenseA(), e.lower_bound(),
+                li.GetDenseA(), li.lower_bound(), li.upper_bound(),
+                bb.lower_bound(), bb.upper_bound())
+
+    def solve(self) -> WbcSolution:
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        if cfg.solver in ("osqp", "clarabel"):
+            result = self.solver.Solve(self.prog, self.last_x, self.options)
+            ok = result.is_success()
+            x = result.GetSolution(self.x) if ok else None
+            status = str(result.get_solution_result())
+        elif cfg.solver == "proxsuite":
+            ok, x, status = self._solve_proxsuite()
+        else:
+            ok, x, status = self._solve_quadprog()
+        dt = time.perf_counter() - t0
+        return self._solution(ok, x, dt, status)
+
+    def _solution(self, ok, x, dt, status):
+        nv = self.nv
+        if not ok or x is None or not np.all(np.isfinite(x)):
+            nan = np.full(self.nx, np.nan)
+            return WbcSolution(False, nan[:nv], nan[nv:],
+                               np.full((NUM_CONTACTS, 3), np.nan),
+                               np.full(cv.NUM_CONTROLLED, np.nan), dt,
+                               status if not ok else "non-finite output")
+        self.last_x = x
+        qdd, rho = x[:nv], x[nv:]
+        Tq, Tr, t0 = self.torque_map(self.terms)
+        tau = Tq @ qdd + Tr @ rho + t0                          # (eq. 3.18)
+        f = (self.Beta @ rho).reshape(NUM_CONTACTS, 3)          # (eq. 3.11)
+        return WbcSolution(True, qdd, rho, f, tau, dt, status)
+
+    def _solve_proxsuite(self):
+        from proxsuite import proxqp
+
+        H, g, Aeq, beq, C, l, u, lb, ub = self.dense_matrices()
+        if self.dense is None:
+            qp = proxqp.dense.QP(self.nx, Aeq.shape[0], C.shape[0], True)
+            qp.settings.eps_abs = self.cfg.solver_tolerance
+            qp.settings.initial_guess = \
+                proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            qp.init(H, g, Aeq, beq, C, l, u, lb, ub)
+            self.dense = qp
+        else:
+            self.dense.update(H, g, Aeq, beq, C, l, u, lb, ub)
+        self.dense.solve()
+        ok = self.dense.results.info.status == proxqp.PROXQP_SOLVED
+        return ok, self.dense.results.x.copy(), str(
+            self.dense.results.info.status)
+
+    def _solve_quadprog(self):
+        ok, x, status = solve_dense_quadprog(*self.dense_matrices())
+        return ok, x, status
+
+
+def solve_dense_quadprog(H, g, Aeq, beq, C, l, u, lb, ub):
+    """Goldfarb-Idnani (the ``quadprog`` package, the QuadProg++ algorithm
+    of Sec. 3.4.5) on the program's matrices.  Returns (ok, x, status)."""
+    import quadprog
+
+    n = H.shape[0]
+    rows, rhs = [Aeq], [beq]
+    fl, fu = np.isfinite(l), np.isfinite(u)
+    rows += [C[fl], -C[fu]]
+    rhs += [l[fl], -u[fu]]
+    I = np.eye(n)
+    bl, bu = np.isfinite(lb), np.isfinite(ub)
+    rows += [I[bl], -I[bu]]
+    rhs += [lb[bl], -ub[bu]]
+    Cm = np.vstack(rows)
+    bm = np.concatenate(rhs)
+    try:
+        x = quadprog.solve_qp(0.5 * (H + H.T), -g, Cm.T, bm,
+                              Aeq.shape[0])[0]
+    except ValueError as e:
+        return False, None, str(e)
+    return True, x, "solved"
+
+
+# ---------------------------------------------------------------------------
+# Task rows (eq. 3.17)
+# ---------------------------------------------------------------------------
+def momentum_task_rows(terms: DynamicsTerms, hdot_d, weights: WbcWeights):
+    """(J, r, w) of the momentum objective: b = hdot_d, J = A (Drake
+    [k; l] order; Table 3.1 weights 1 (k_dot) and 10 (l_dot))."""
+    w = np.array([weights.angular_momentum] * 3
+                 + [weights.linear_momentum] * 3)
+    return terms.A, np.asarray(hdot_d, float) - terms.Adot_v, w
+
+
+def joint_task_rows(cm: ControllerModel, qdd_d, w_joints):
+    """(J, r, w) of the joint acceleration objectives (J = selection)."""
+    sel = np.zeros((cv.NUM_CONTROLLED, cm.nv))
+    sel[np.arange(cv.NUM_CONTROLLED), cm.vi] = 1.0
+    keep = np.asarray(w_joints) > 0
+    return sel[keep], np.asarray(qdd_d, float)[keep], \
+        np.asarray(w_joints, float)[keep]
+
+
+def contact_task_rows(terms: DynamicsTerms, active, weight):
+    """Contact-point accelerations = 0 (Table 3.1: K = B = 0) for the
+    active corners: r = 0 - Jdot v."""
+    idx = np.repeat(np.asarray(active, bool), 3)
+    if not idx.any():
+        return None
+    return terms.Jc[idx], -terms.Jcdot_v[idx], np.full(idx.sum(), weight)
+
+
+# ---------------------------------------------------------------------------
+# Joint groups
+# ---------------------------------------------------------------------------
+def joint_task_vectors(cfg: WholeBodyQp):
+    """Per-joint (weight, kp, kd) of the eq. 3.21 objectives (port order):
+    arms, waist and head (Table 3.1); the legs have none (0 weight)."""
+    w = np.zeros(cv.NUM_CONTROLLED)
+    kp = np.zeros(cv.NUM_CONTROLLED)
+    kd = np.zeros(cv.NUM_CONTROLLED)
+    g, W = cfg.gains, cfg.weights
+    for i, name in enumerate(cv.CONTROLLED_JOINTS):
+        if name in cv.ARM_JOINTS:
+            w[i], kp[i], kd[i] = W.arms, g.arms_kp, g.arms_kd
+        elif name in cv.WAIST_JOINTS:
+            w[i], kp[i], kd[i] = W.waist, g.waist_kp, g.waist_kd
+        elif name in cv.HEAD_JOINTS:
+            w[i], kp[i], kd[i] = W.head, g.head_kp, g.head_kd
+    return w, kp, kd
+
+
+def low_level_vectors(ll: LowLevelGains):
+    """Per-joint (stiffness, damping) sent to the station."""
+    k = np.full(cv.NUM_CONTROLLED, ll.stiffness)
+    b = np.zeros(cv.NUM_CONTROLLED)
+    for i, name in enumerate(cv.CONTROLLED_JOINTS):
+        if "ankle" in name:
+            b[i] = ll.ankle_damping
+        elif name in cv.LEG_JOINTS:
+            b[i] = ll.leg_damping
+        elif name in cv.WAIST_JOINTS:
+            b[i] = ll.waist_damping
+        elif name in cv.HEAD_JOINTS:
+            b[i] = ll.head_damping
+        elif "wrist" in name:
+            b[i] = ll.wrist_damping
+        else:
+            b[i] = ll.arm_damping
+    return k, b
+
+
+# ---------------------------------------------------------------------------
+# The controller tick (pure: state in, result out)
+# ---------------------------------------------------------------------------
+@dataclass
+class TickResult:
+    tau: np.ndarray
+    qdd: np.ndarray
+    f: np.ndarray
+    cop: np.ndarray
+    integrals: np.ndarray
+    status: int
+    solve_s: float
+    log: np.ndarray
+    solution: WbcSolution = None
+
+
+class WbcCore:
+    """One controller tick: task controllers -> QP -> torques.
+
+    Integral states (DCM, pelvis orientation, 2 x swing foot linear and
+    angular: 18 entries) are passed in and returned, never kept here.
+    """
+
+    N_INTEGRALS = 18
+
+    def __init__(self, cfg: WholeBodyQp, cm: ControllerModel = None):
+        validate_config(cfg)
+        self.cfg = cfg
+        self.cm = cm or ControllerModel()
+        self.qp = WbcProblem(cfg, self.cm)
+        self.dt = 1.0 / cfg.rate_hz
+        self.w_j, self.kp_j, self.kd_j = joint_task_vectors(cfg)
+        self.rho_max = 2.0 * self.cm.mass * GRAVITY
+
+    def task_rows(self, terms: DynamicsTerms, refs, integrals):
+        """Builds the eq. 3.17 rows; returns (rows, new integrals, dcm
+        log)."""
+        from thor_drake.control import tasks
+        from thor_drake.planning.dcm import (momentum_rate_desired,
+                                             vrp_command)
+
+        cfg, cm, dt = self.cfg, self.cm, self.dt
+        g, W = cfg.gains, cfg.weights
+        I = np.array(integrals, float)
+        lim = g.integral_limit
+        # Momentum: DCM tracking (eqs. 3.19-3.20).
+        # TODO(dcm_systems): switch to planning.dcm_systems.DcmTracker when
+        # it lands; the pure eq. 3.19/3.20 functions are used here.
+        om, omd = float(refs.omega), float(refs.omega_dot)
+        dcm = terms.com + terms.com_dot / om
+        I[0:3] = np.clip(I[0:3] + dt * (refs.dcm - dcm), -lim, lim)
+        vrp = vrp_command(dcm, refs.dcm, refs.dcm_dot, I[0:3], om, omd,
+                          np.asarray(cfg.dcm_kp), np.asarray(cfg.dcm_ki))
+        hdot_d = momentum_rate_desired(terms.com, vrp, om, omd, cm.mass,
+                                       terms.h[0:3],
+                                       cfg.angular_momentum_damping)
+        rows = [momentum_task_rows(terms, hdot_d, W)]
+        # Joints (eq. 3.21): arms, waist, head.
+        qdd_d = tasks.joint_pd(refs.q, refs.qd, refs.qdd, terms.q, terms.qj,
+                               self.kp_j, self.kd_j)
+        rows.append(joint_task_rows(cm, qdd_d, self.w_j))
+        # Pelvis orientation (eq. 3.22, angular only; Sec. 3.7 integral).
+        e = tasks.rotation_error(refs.pelvis_R, terms.R_pelvis)
+        I[3:6] = np.clip(I[3:6] + dt * e, -lim, lim)
+        wd = tasks.orientation_pd(refs.pelvis_R, refs.pelvis_w,
+                                  refs.pelvis_wd, terms.R_pelvis,
+                                  terms.v[0:3], g.pelvis_kp_angular,
+                                  g.pelvis_kd_angular, I[3:6],
+                                  g.pelvis_ki_angular)
+        Jp = np.zeros((3, cm.nv))
+        Jp[:, 0:3] = np.eye(3)   # base angular velocity is w_WP (world)
+        rows.append((Jp, wd, np.full(3, W.pelvis_angular)))
+        # Feet: contact corners (active) or swing-foot task.
+        active = np.asarray(refs.support) > 0.0
+        c_rows = contact_task_rows(terms, np.repeat(active, 4),
+                                   W.contact_points)
+        if c_rows is not None:
+            rows.append(c_rows)
+        for k in range(2):
+            s = slice(6 + 6 * k, 12 + 6 * k)
+            if active[k]:
+                I[s] = 0.0
+                continue
+            R, p = terms.X_foot[k]
+            V = terms.V_foot[k]
+            ep = refs.foot_p[k] - p
+            er = tasks.rotation_error(refs.foot_R[k], R)
+            I[s] = np.clip(I[s] + dt * np.concatenate([er, ep]), -lim, lim)
+            a_lin = tasks.cartesian_pd(
+                refs.foot_p[k], refs.foot_v[k], refs.foot_a[k], p, V[3:6],
+                g.swing_foot_kp_linear, g.swing_foot_kd_linear,
+                I[s][3:6], g.swing_foot_ki_linear)
+            a_ang = tasks.orientation_pd(
+                refs.foot_R[k], refs.foot_w[k], refs.foot_wd[k], R, V[0:3],
+                g.swing_foot_kp_angular, g.swing_foot_kd_angular,
+                I[s][0:3], g.swing_foot_ki_angular)
+            b = np.concatenate([a_ang, a_lin])
+            w = np.array([W.swing_foot_angular] * 3
+                         + [W.swing_foot_linear] * 3)
+            rows.append((terms.J_foot[k], b - terms.Jdot_v_foot[k], w))
+        log = np.concatenate([refs.dcm, dcm, vrp])
+        return rows, I, log
+
+    def tick(self, x, refs, integrals, last_tau) -> TickResult:
+        """One control tick at the estimated state ``x`` (controller
+        model [q; v]).  Never returns a non-finite torque."""
+        cfg = self.cfg
+        decay = math.exp(-self.dt / cfg.fallback_decay_s)
+        fallback_tau = np.where(np.isfinite(last_tau), last_tau, 0.0) * decay
+        nan_log = np.zeros(15)
+
+        def fallback(code, solve_s=0.0, integ=integrals, log=nan_log):
+            return TickResult(fallback_tau, np.zeros(self.cm.nv),
+                              np.zeros((NUM_CONTACTS, 3)), np.zeros(2),
+                              np.asarray(integ, float), code, solve_s, log)
+
+        if not np.all(np.isfinite(x)):
+            return fallback(STATUS_BAD_STATE)
+        terms = self.cm.terms(x)
+        rows, integ, dlog = self.task_rows(terms, refs, integrals)
+        active = np.asarray(refs.support) > 0.0
+        upper = np.repeat(np.clip(refs.support, 0.0, 1.0) * self.rho_max, 4)
+        upper[~np.repeat(active, 4)] = 0.0
+        self.qp.update(terms, rows, upper)
+        sol = self.qp.solve()
+        log = np.concatenate([dlog, np.zeros(2), terms.com,
+                              [refs.omega]])
+        if not sol.success:
+            code = (STATUS_BAD_OUTPUT if sol.status == "non-finite output"
+                    else STATUS_SOLVER_FAILED)
+            # Integrals are not advanced on a failed tick.
+            r = fallback(code, sol.solve_s, integrals, log)
+            r.solution = sol
+            return r
+        fz = sol.f[:, 2]
+        total = fz.sum()
+        cop = (fz @ terms.p_corners[:, 0:2] / total if total > 1e-6
+               else np.zeros(2))
+        log[9:11] = cop
+        tau = np.clip(sol.tau, -self.cm.effort * max(
+            cfg.torque_limit_scale, 0.0), self.cm.effort *
+            max(cfg.torque_limit_scale, 0.0))
+        return TickResult(tau, sol.qdd, sol.f, cop, integ, STATUS_OK,
+                          sol.solve_s, log, sol)
+
+
+# ---------------------------------------------------------------------------
+# LeafSystem
+# ---------------------------------------------------------------------------
+from pydrake.common.value import AbstractValue  # noqa: E402
+from pydrake.systems.framework import LeafSystem  # noqa: E402
+
+LOG_NAMES = ("dcm_ref_x", "dcm_ref_y", "dcm_ref_z", "dcm_x", "dcm_y",
+             "dcm_z", "vrp_x", "vrp_y", "vrp_z", "cop_x", "cop_y", "com_x",
+             "com_y", "com_z", "omega")
+
+
+class WholeBodyController(LeafSystem):
+    """The whole-body QP controller at ``rate_hz`` (Sec. 3.4).
+
+    .. pydrake_system::
+
+        name: WholeBodyController
+        input_ports:
+        - state_estimated   (73, controller model [q; v])
+        - task_references   (abstract TaskReferences)
+        output_ports:
+        - joint_position_desired    (30)
+        - joint_velocity_desired    (30)
+        - joint_torque_feedforward  (30, eq. 3.18 torques)
+        - joint_stiffness           (30)
+        - joint_damping             (30)
+        - qdd_optimized             (36)
+        - contact_forces_optimized  (24, 8 corners x world force)
+        - cop_optimized             (2, world xy)
+        - solve_status  (4: [status code, solve ms, failures, ticks])
+        - wbc_log       (15: LOG_NAMES)
+
+    Every output is discrete state (held between ticks), so nothing feeds
+    through: the estimator can read ``qdd_optimized`` without a loop.
+    """
+
+    def __init__(self, *, config: WholeBodyQp, controller_model=None,
+                 q_initial=None):
+        super().__init__()
+        from thor_drake.control.tasks import TaskReferences
+
+        self.core = WbcCore(config, controller_model)
+        cm = self.core.cm
+        n = cv.NUM_CONTROLLED
+        self._x_in = self.DeclareVectorInputPort("state_estimated",
+                                                 cm.nq + cm.nv)
+        self._ref_in = self.DeclareAbstractInputPort(
+            "task_references", AbstractValue.Make(_dummy_refs(
+                TaskReferences)))
+        q0 = np.zeros(n) if q_initial is None else np.asarray(q_initial)
+        self._qd = self.DeclareDiscreteState(q0)
+        self._vd = self.DeclareDiscreteState(n)
+        self._tau = self.DeclareDiscreteState(n)
+        self._qdd = self.DeclareDiscreteState(cm.nv)
+        self._f = self.DeclareDiscreteState(3 * NUM_CONTACTS)
+        self._cop = self.DeclareDiscreteState(2)
+        self._int = self.DeclareDiscreteState(WbcCore.N_INTEGRALS)
+        self._status = self.DeclareDiscreteState(4)
+        self._log = self.DeclareDiscreteState(len(LOG_NAMES))
+        k, b = low_level_vectors(config.low_level)
+        self._k, self._b = k, b
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0,
+                                                self._update)
+        self.DeclareStateOutputPort("joint_position_desired", self._qd)
+        self.DeclareStateOutputPort("joint_velocity_desired", self._vd)
+        self.DeclareStateOutputPort("joint_torque_feedforward", self._tau)
+        self.DeclareVectorOutputPort(
+            "joint_stiffness", n, lambda c, o: o.SetFromVector(self._k),
+            prerequisites_of_calc={self.nothing_ticket()})
+        self.DeclareVectorOutputPort(
+            "joint_damping", n, lambda c, o: o.SetFromVector(self._b),
+            prerequisites_of_calc={self.nothing_ticket()})
+        self.DeclareStateOutputPort("qdd_optimized", self._qdd)
+        self.DeclareStateOutputPort("contact_forces_optimized", self._f)
+        self.DeclareStateOutputPort("cop_optimized", self._cop)
+        self.DeclareStateOutputPort("solve_status", self._status)
+        self.DeclareStateOutputPort("wbc_log", self._log)
+
+    def _update(self, context, ds):
+        core = self.core
+        cm = core.cm
+        x = self._x_in.Eval(context)
+        refs = self._ref_in.Eval(context)
+        integ = context.get_discrete_state(self._int).get_value()
+        last = context.get_discrete_state(self._tau).get_value()
+        status = context.get_discrete_state(self._status).get_value().copy()
+        r = core.tick(x, refs, integ, last)
+        status[0] = r.status
+        status[1] = 1e3 * r.solve_s
+        if r.status != STATUS_OK:
+            status[2] += 1
+        status[3] += 1
+        ds.set_value(self._tau, r.tau)
+        ds.set_value(self._qdd, r.qdd)
+        ds.set_value(self._f, r.f.reshape(-1))
+        ds.set_value(self._cop, r.cop)
+        ds.set_value(self._int, r.integrals)
+        ds.set_value(self._status, status)
+        ds.set_value(self._log, r.log)
+        if r.status == STATUS_OK:
+            ds.set_value(self._qd, x[cm.qi])
+            ds.set_value(self._vd, x[cm.nq:][cm.vi]
+                         + 0.5 * core.dt * r.qdd[cm.vi])
+        else:
+            # Fallback: hold the last setpoints' positions, zero velocity:
+            # the station's damping brings the joints to rest.
+            ds.set_value(self._vd, np.zeros(cv.NUM_CONTROLLED))
+
+
+def _dummy_refs(cls):
+    z3 = np.zeros(3)
+    return cls(support=np.ones(2), dcm=z3, dcm_dot=z3, omega=3.5,
+               omega_dot=0.0, foot_p=np.zeros((2, 3)),
+               foot_v=np.zeros((2, 3)), foot_a=np.zeros((2, 3)),
+               foot_R=np.array([np.eye(3)] * 2),
+               foot_w=np.zeros((2, 3)), foot_wd=np.zeros((2, 3)),
+               pelvis_R=np.eye(3), pelvis_w=z3, pelvis_wd=z3,
+               q=np.zeros(cv.NUM_CONTROLLED),
+               qd=np.zeros(cv.NUM_CONTROLLED),
+               qdd=np.zeros(cv.NUM_CONTROLLED))

@@ -1,0 +1,255 @@
+"""State estimator of the locomotion framework (Sec. 3.6.2).
+
+Reads only what THOR sends over the bus -- joint encoders (quantized
+positions and their filtered derivative), the pelvis AHRS (orientation and
+body-frame angular velocity) -- plus the controller's own support state and
+the previous tick's optimized accelerations.  Never the true state.
+
+Positions (not filtered, as on THOR):
+    joints: the absolute encoders; pelvis orientation: the AHRS; pelvis
+    position from leg kinematics averaged over the active contacts
+    (eq. 3.27): p_P = 1/N sum_c (p_c^anchor - R_WP p_c^P(q)), where
+    p_c^P(q) is the contact corner in the pelvis frame (forward
+    kinematics) and p_c^anchor its world position, latched when the
+    contact becomes active (heel-strike) and constant during the support
+    phase.  At start-up every anchor is placed with both soles level on the
+    ground (``ground_height``) and the pelvis above ``xy`` -- the robot's
+    map origin.
+
+Velocities: a SISO kinematic Kalman filter per coordinate (eqs. 3.28-3.29)
+    v_k^- = v_{k-1}^+ + dT u_k,   v_k^+ = v_k^- + K (y_k - (v_k^- + dT/2 u_k))
+with u_k the previous controller tick's QP acceleration (read from the
+controller's discrete-state output: no algebraic loop) and the steady-state
+gain K = P / (P + R), P = (Q + sqrt(Q^2 + 4 Q R)) / 2 the steady-state a
+priori covariance of the scalar random walk with process variance
+Q = (sigma_a dT)^2 and measurement variance R = sigma_y^2.
+Measurements y: joint velocities from the encoder derivative; pelvis
+angular velocity from the AHRS gyro (rotated to world); pelvis linear
+velocity from leg kinematics with the active contacts at rest,
+v_P = mean_c (-w x (p_c - p_P) - J_c,joints qdot).
+
+Sensor noise in simulation (the station's SensorConfig): 15-bit encoder
+quantization (2 pi / 2^15 = 1.9e-4 rad), AHRS attitude 0.0087 rad and gyro
+0.01 rad/s RMS per axis, foot F/T 1 N / 0.1 N m RMS -- all seeded.
+
+Fault injection: ``inject_nan_at_s`` >= 0 makes the output NaN for one tick
+at that time (to exercise the controller's fallback in system tests).
+"""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from thor_drake import conventions as cv
+
+
+@dc.dataclass
+class KalmanEstimator:
+    """Settings of the Sec. 3.6.2 estimator.
+
+    Attributes:
+        rate_hz: update rate (Hz); 500 = the sensor bus rate (Sec. 2.3.2).
+        joint_accel_std: process std of the joint accelerations (rad/s^2)
+            -- how far the true accelerations stray from the QP's.
+        joint_velocity_std: measurement std of the encoder velocity
+            (rad/s): 15-bit quantization over 2 ms (0.1 rad/s per sample)
+            after the station's 50 Hz filter.
+        base_accel_std: process std of the pelvis accelerations (m/s^2 and
+            rad/s^2).
+        base_velocity_std: measurement std of the kinematic pelvis velocity
+            and the gyro (m/s, rad/s).
+        inject_nan_at_s: fault injection time (s); negative disables it.
+    """
+    rate_hz: float = 500.0
+    joint_accel_std: float = 20.0
+    joint_velocity_std: float = 0.03
+    base_accel_std: float = 5.0
+    base_velocity_std: float = 0.02
+    inject_nan_at_s: float = -1.0
+
+
+def steady_state_gain(process_var: float, measurement_var: float) -> float:
+    """K = P / (P + R) (eq. 3.29) of the scalar filter (eq. 3.28), with P
+    the steady-state a priori covariance: P^2 - Q P - Q R = 0."""
+    Q, R = process_var, measurement_var
+    if R <= 0:
+        return 1.0
+    P = 0.5 * (Q + math.sqrt(Q * Q + 4.0 * Q * R))
+    return P / (P + R)
+
+
+def kalman_step(v_prev, u, y, dt, K):
+    """One SISO step of eq. 3.28 (elementwise): A = 1, B = dT, C = 1,
+    D = dT / 2."""
+    v_minus = v_prev + dt * u
+    return v_minus + K * (y - (v_minus + 0.5 * dt * u))
+
+
+def quat_to_rot(q):
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+class StateEstimator(LeafSystem):
+    """Pelvis pose from leg kinematics + AHRS (eq. 3.27) and a kinematic
+    Kalman filter on the velocities (eqs. 3.28-3.29).
+
+    .. pydrake_system::
+
+        name: StateEstimator
+        input_ports:
+        - joint_position_measured   (30)
+        - joint_velocity_estimated  (30)
+        - imu_orientation           (4, wxyz)
+        - imu_angular_velocity      (3, AHRS frame)
+        - support_state             (2, contact weights [left, right])
+        - qdd_optimized             (36, the previous controller tick)
+        output_ports:
+        - state_estimated  (73: the controller model's [q; v])
+    """
+
+    def __init__(self, *, config: KalmanEstimator, controller_model,
+                 ground_height: float = 0.0, xy=(0.0, 0.0)):
+        super().__init__()
+        from thor_drake.control.wbc import SOLE_CORNERS
+
+        self._cfg = config
+        self._cm = controller_model
+        cm = controller_model
+        self._plant = cm.plant
+        self._ctx = cm.plant.CreateDefaultContext()   # per-call cache
+        self._dt = 1.0 / config.rate_hz
+        self._corners = SOLE_CORNERS
+        self._Kj = steady_state_gain((config.joint_accel_std * self._dt) ** 2,
+                                     config.joint_velocity_std ** 2)
+        self._Kb = steady_state_gain((config.base_accel_std * self._dt) ** 2,
+                                     config.base_velocity_std ** 2)
+        self._ground = float(ground_height)
+        self._xy = np.asarray(xy, float)
+        ahrs = cm.plant.GetFrameByName(cv.AHRS_FRAME)
+        self._R_PA = ahrs.CalcPose(
+            self._ctx, cm.pelvis.body_frame()).rotation().matrix()
+        nq, nv = cm.nq, cm.nv
+        self._nq = nq
+        self._inputs = {}
+        for name, n in (("joint_position_measured", cv.NUM_CONTROLLED),
+                        ("joint_velocity_estimated", cv.NUM_CONTROLLED),
+                        ("imu_orientation", 4), ("imu_angular_velocity", 3),
+                        ("support_state", 2), ("qdd_optimized", nv)):
+            self._inputs[name] = self.DeclareVectorInputPort(name, n)
+        x0 = cm.default_state()
+        self._x = self.DeclareDiscreteState(x0)
+        self._anchors = self.DeclareDiscreteState(np.zeros(24))
+        # [initialized, left active, right active]
+        self._flags = self.DeclareDiscreteState(3)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareStateOutputPort("state_estimated", self._x)
+        self.K_joint, self.K_base = self._Kj, self._Kb
+
+    def _corners_in_pelvis(self, q_joints):
+        """(8, 3) contact corners in the pelvis frame, and the (24, 30)
+        corner Jacobian w.r.t. the joint velocities (pelvis frame)."""
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        p, ctx, cm = self._plant, self._ctx, self._cm
+        q = np.zeros(self._nq)
+        q[cm.base_q] = 1.0
+        q[cm.qi] = q_joints
+        p.SetPositions(ctx, q)
+        pts, J = [], []
+        for k in range(2):
+            fb = cm.sole_body[k]
+            X = fb.CalcPoseInWorld(ctx)
+            pts.append((X.rotation().matrix() @ self._corners).T
+                       + X.translation())
+            J.append(p.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, fb, self._corners,
+                p.world_frame(), p.world_frame())[:, cm.vi])
+        return np.vstack(pts), np.vstack(J)
+
+    def _update(self, context, ds):
+        cfg, cm = self._cfg, self._cm
+        ev = {k: p.Eval(context) for k, p in self._inputs.items()}
+        x_prev = context.get_discrete_state(self._x).get_value()
+        anchors = context.get_discrete_state(
+            self._anchors).get_value().reshape(8, 3).copy()
+        flags = context.get_discrete_state(self._flags).get_value().copy()
+        qj = ev["joint_position_measured"]
+        R_WP = quat_to_rot(ev["imu_orientation"]) @ self._R_PA.T
+        p_P, J_P = self._corners_in_pelvis(qj)   # pelvis frame
+        p_rel = p_P @ R_WP.T                      # world axes, from pelvis
+        active = np.asarray(ev["support_state"]) > 0.0
+        if flags[0] == 0.0:
+            # Start-up: soles level on the ground, pelvis above xy.
+            soles = p_rel[active.repeat(4)] if active.any() else p_rel
+            pelvis = np.array([self._xy[0], self._xy[1],
+                               self._ground - np.mean(soles[:, 2])])
+            anchors = pelvis + p_rel
+            flags[0] = 1.0
+        else:
+            pelvis = x_prev[cm.base_q + 4:cm.base_q + 7]
+            pelvis = self._pelvis_from_anchors(anchors, p_rel, flags[1:],
+                                               pelvis)
+            for k in range(2):
+                if active[k] and not flags[1 + k]:   # heel-strike: re-latch
+                    anchors[4 * k:4 * k + 4] = pelvis + p_rel[4 * k:4 * k + 4]
+        flags[1:] = active
+        pelvis = self._pelvis_from_anchors(anchors, p_rel, active, pelvis)
+        # Velocities (eqs. 3.28-3.29), process input = last QP qdd.
+        u = ev["qdd_optimized"]
+        u = np.where(np.isfinite(u), u, 0.0)
+        v_prev = x_prev[self._nq:]
+        if not np.all(np.isfinite(v_prev)):
+            v_prev = np.zeros_like(v_prev)
+        dt = self._dt
+        v = np.empty_like(v_prev)
+        vj = kalman_step(v_prev[cm.vi], u[cm.vi],
+                         ev["joint_velocity_estimated"], dt, self._Kj)
+        v[cm.vi] = vj
+        w_meas = R_WP @ (self._R_PA @ ev["imu_angular_velocity"])
+        v[0:3] = kalman_step(v_prev[0:3], u[0:3], w_meas, dt, self._Kb)
+        if active.any():
+            idx = np.repeat(active, 4)
+            r = p_rel[idx]
+            Jw = (np.kron(np.eye(8), R_WP) @ J_P)[np.repeat(idx, 3)]
+            vc = (Jw @ vj).reshape(-1, 3)
+            v_lin = np.mean(-np.cross(v[0:3], r) - vc, axis=0)
+            v[3:6] = kalman_step(v_prev[3:6], u[3:6], v_lin, dt, self._Kb)
+        else:
+            v[3:6] = v_prev[3:6] + dt * u[3:6]
+        x = np.zeros_like(x_prev)
+        q_wxyz = _rot_to_quat(R_WP)
+        x[cm.base_q:cm.base_q + 4] = q_wxyz
+        x[cm.base_q + 4:cm.base_q + 7] = pelvis
+        x[cm.qi] = qj
+        x[self._nq:] = v
+        t = context.get_time()
+        if cfg.inject_nan_at_s >= 0 and abs(t - cfg.inject_nan_at_s) < 0.5 \
+                * dt:
+            x = x.copy()
+            x[cm.qi[0]] = np.nan
+        ds.set_value(self._x, x)
+        ds.set_value(self._anchors, anchors.reshape(-1))
+        ds.set_value(self._flags, flags)
+
+    @staticmethod
+    def _pelvis_from_anchors(anchors, p_rel, active, fallback):
+        """Eq. 3.27 (translation): mean over active corners."""
+        idx = np.repeat(np.asarray(active, bool), 4)
+        if not idx.any():
+            return np.asarray(fallback, float)
+        return np.mean(anchors[idx] - p_rel[idx], axis=0)
+
+
+def _rot_to_quat(R):
+    """Rotation matrix -> unit quaternion wxyz (w >= 0)."""
+    from pydrake.math import RotationMatrix
+
+    q = RotationMatrix(R).ToQuaternion()
+    out = np.array([q.w(), q.x(), q.y(), q.z()])
+    return out if out[0] >= 0 else -out
