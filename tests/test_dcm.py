@@ -277,7 +277,8 @@ def test_rho_and_beta_checks_name_the_time(stairs):
         mut.plan_dcm(stairs, mut.DcmPlannerConfig(beta=12.0))
     # A CoM plan below the eCMP fails at the first offending sample.
     low = FootstepPlan.from_dict({
-        "initial": {"left_foot": [0, 0.1, 0, 0], "right_foot": [0, -0.1, 0, 0]},
+        "initial": {"left_foot": [0, 0.1, 0, 0],
+                    "right_foot": [0, -0.1, 0, 0]},
         "com_height_m": 0.8, "single_support_com_height_m": 0.05,
         "steps": [{"foot": "left", "pose": [0.2, 0.1, 0.28, 0],
                    "duration_s": 1.0, "double_support_s": 0.3}]})

@@ -513,7 +513,7 @@ def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
     jl_sum = j[:, None] + j[None, :]
     jl_prod = j[:, None] * j[None, :]
     PtP = s2[mx] - dt2 * jl_sum * s1[mx] + dt2 * dt2 * jl_prod * s0[mx]
-    # Phi_0^y xi_0 - v_ys, (N, 3):  C_i A^i xi_0 = xi_0 + (i dt - c_i) xi_dot_0.
+    # Phi_0^y xi_0 - v_ys (N, 3): C_i A^i xi_0 = xi_0 + (i dt - c_i) xi_dot_0.
     i_dt = dt * np.arange(1, N + 1)
     y_free = (xi0[None, :] + (i_dt - c[1:])[:, None] * xi_dot0[None, :]
               - vrp_ref[1:])
@@ -530,8 +530,8 @@ def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
     A_u[np.diag_indices(N)] += r
     b_u = -q * Pty - f * (p_row[:, None] * e_pos[None, :]
                           + v_row[:, None] * e_vel[None, :])
-    u = scipy.linalg.cho_solve(scipy.linalg.cho_factor(A_u, check_finite=False),
-                               b_u, check_finite=False)
+    chol = scipy.linalg.cho_factor(A_u, check_finite=False)
+    u = scipy.linalg.cho_solve(chol, b_u, check_finite=False)
     xi_dot = np.empty((N + 1, 3))
     xi_dot[0] = xi_dot0
     np.cumsum(dt * u, axis=0, out=xi_dot[1:])
