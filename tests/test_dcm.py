@@ -401,3 +401,20 @@ def test_tracker_drives_dcm_error_to_zero_on_walking_plan():
         peak[hz] = np.linalg.norm(runs[1][1], axis=1).max()
     assert peak[1500.0] < 5e-4
     assert peak[150.0] / peak[1500.0] > 5.0
+
+
+def test_horizontal_moment_shifts_ecmp_by_eq_4_14(stairs):
+    """Desired moments [tau_x, tau_y] move the eCMP by
+    [tau_y, -tau_x] / (m (g + zdd)) (eq. 4.14); the height plan and omega
+    are unchanged."""
+    base = mut.plan_dcm(stairs)
+    tau = np.array([3.0, -6.0])
+    traj = mut.plan_dcm(stairs, horizontal_moment=tau)
+    zdd = base.com_height_nominal[:, 2]
+    scale = 1.0 / (60.0 * (G + zdd))
+    np.testing.assert_allclose(traj.ecmp[:, 0] - base.ecmp[:, 0],
+                               tau[1] * scale, rtol=1e-12)
+    np.testing.assert_allclose(traj.ecmp[:, 1] - base.ecmp[:, 1],
+                               -tau[0] * scale, rtol=1e-12)
+    np.testing.assert_array_equal(traj.ecmp[:, 2], base.ecmp[:, 2])
+    np.testing.assert_array_equal(traj.omega, base.omega)

@@ -32,7 +32,10 @@ BENCH_PLAN = (Path(__file__).resolve().parents[2] / "diagrams" / "plans"
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "dcm-plan", help="plan the time-varying DCM for a footstep plan",
-        description=run_dcm_plan.__doc__)
+        description="Plans the time-varying DCM (Ch. 4) for a footstep "
+        "plan: eCMP, CoM height, omega, VRP, DCM (reverse-time RK2 + 0.5 s "
+        "MPC) and CoM.  Writes TRAJ.npz (t, ecmp, vrp, omega, omega_dot, "
+        "dcm, dcm_dot, com, com_dot) and a summary plot on request.")
     p.add_argument("plan", metavar="PLAN.yaml", help="footstep plan file")
     p.add_argument("--constant-omega", action="store_true",
                    help="time-invariant DCM: omega = sqrt(g / com_height_m)")
@@ -48,7 +51,9 @@ def add_parser(subparsers) -> None:
 def add_bench_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "dcm", help="DCM planner (6 s / 0.5 s MPC / 5 ms) vs ZmpPlanner",
-        description=run_bench_dcm.__doc__)
+        description="Times the DCM planner on the 6.0 s horizon / 0.5 s "
+        "MPC / 5 ms case of Sec. 4.6 and pydrake's ZmpPlanner on the same "
+        "flat footsteps; reports both medians and their ratio.")
     p.add_argument("--repeat", type=int, default=200,
                    help="timed runs per planner (default 200)")
     p.add_argument("--json", action="store_true", help="print JSON")
