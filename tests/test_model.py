@@ -90,7 +90,7 @@ def test_height_is_1_8_m():
 
 def test_variants_have_the_published_dof():
     """34 actuated joints (sim); 36 velocities / 30 actuators (controller,
-    Ch. 4); 6 for the fixed-base leg."""
+    Ch. 4); the 12 leg joints for the fixed-base stand."""
     _, sim_plant, _, _ = make_plant("sim")
     assert sim_plant.num_actuators() == 34
     assert sim_plant.num_velocities() == 40
@@ -101,10 +101,12 @@ def test_variants_have_the_published_dof():
              for i in ctrl.GetJointActuatorIndices()}
     assert names == set(cv.CONTROLLED_JOINTS)
     _, leg, _, _ = make_plant("fixed_leg")
-    assert leg.num_velocities() == 6
-    names = {leg.get_joint_actuator(i).joint().name()
-             for i in leg.GetJointActuatorIndices()}
-    assert names == set(cv.LEFT_LEG_JOINTS)
+    assert leg.num_velocities() == 12
+    names = [leg.get_joint_actuator(i).joint().name()
+             for i in leg.GetJointActuatorIndices()]
+    assert set(names) == set(cv.LEG_JOINTS)
+    jm = mut.JointMap.make(leg, cv.LEG_JOINTS)
+    np.testing.assert_array_equal(jm.v_index, np.arange(12))
 
 
 def test_controller_and_sim_models_have_the_same_mass_and_com():

@@ -155,8 +155,13 @@ def set_initial_conditions(built: BuiltDiagram, root_context) -> None:
     plant = built.info.plant
     ctx = built.plant_context(root_context)
     ground = built.info.terrain.height_at(*s.initial.xy_m)
+    q0 = model.nominal_joint_positions(s.initial.crouch_rad)
     model.set_standing_state(
-        plant, ctx, model.nominal_joint_positions(s.initial.crouch_rad),
-        model_instance=built.info.robot_instance, ground_height=ground,
-        drop_height=s.initial.drop_height_m, xy=s.initial.xy_m,
-        yaw=s.initial.yaw_rad)
+        plant, ctx, q0, model_instance=built.info.robot_instance,
+        ground_height=ground, drop_height=s.initial.drop_height_m,
+        xy=s.initial.xy_m, yaw=s.initial.yaw_rad)
+    if built.info.sea_chain is not None:
+        from thor_drake.actuation.sea_chain import initialize_sea_leg_chain
+
+        initialize_sea_leg_chain(built.info.sea_chain, root_context,
+                                 q0[:len(cv.LEG_JOINTS)])

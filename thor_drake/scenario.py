@@ -14,8 +14,9 @@ with units and defaults, is ``docs/scenarios.md``.
 import dataclasses as dc
 import math
 import typing
-from typing import Optional
+from typing import Optional, Union
 
+from thor_drake.actuation.sea_chain import SeaActuation
 from thor_drake.errors import ThorInputError
 from thor_drake.schema import apply_override, load_typed, read_text
 from thor_drake.world.terrain import Cement, TerrainConfig, validate_terrain
@@ -97,7 +98,7 @@ class IdealActuation:
     bus_rate_hz: float = 500.0
 
 
-ActuationConfig = IdealActuation
+ActuationConfig = Union[IdealActuation, SeaActuation]
 
 
 @dc.dataclass
@@ -249,6 +250,8 @@ def validate(s: Scenario) -> Scenario:
     _nonnegative("initial.drop_height_m", s.initial.drop_height_m)
     if len(s.initial.xy_m) != 2:
         raise ThorInputError("initial.xy_m must be [x, y]")
+    if isinstance(s.actuation, SeaActuation):
+        s.actuation.validate()
     _positive("actuation.bus_rate_hz", s.actuation.bus_rate_hz)
     period = 1.0 / s.actuation.bus_rate_hz
     ratio = period / s.plant.time_step

@@ -130,7 +130,9 @@ class StationSensors(LeafSystem):
 
     - Joint encoders: absolute, ``encoder_bits`` per turn (quantized q);
       the velocity estimate is their first difference through a first-order
-      low-pass filter (Sec. 3.6.2's encoder-derivative option).
+      low-pass filter (Sec. 3.6.2's encoder-derivative option), except for
+      the leg joints when ``leg_velocity_input`` is set (SEA actuation: the
+      eq. 2.14 estimate of the motor controllers, sampled here).
     - AHRS on the pelvis: orientation (quaternion wxyz, perturbed by a small
       random rotation) and body-frame angular velocity plus white noise.
     - Foot F/T: the reaction wrench in the ``*_foot_ft`` weld, negated so it
@@ -143,7 +145,7 @@ class StationSensors(LeafSystem):
 
     def __init__(self, *, plant, joint_map: model.JointMap, period: float,
                  encoder_bits: int, velocity_filter_hz: float,
-                 noise_scales: np.ndarray):
+                 noise_scales: np.ndarray, leg_velocity_input: bool = False):
         super().__init__()
         self._nq = plant.num_positions()
         self._q = joint_map.q_index
@@ -165,6 +167,11 @@ class StationSensors(LeafSystem):
             AbstractValue.Make([SpatialForce()] * plant.num_joints()))
         self._torque_port = self.DeclareVectorInputPort("joint_torque", NUM)
         self._noise_port = self.DeclareVectorInputPort("noise", 18)
+        self._leg_v_port = None
+        if leg_velocity_input:
+            # SEA actuation: the motor controllers' eq. 2.14 estimate.
+            self._leg_v_port = self.DeclareVectorInputPort(
+                "leg_velocity", len(cv.LEG_JOINTS))
         self._qm = self.DeclareDiscreteState(NUM)
         self._vm = self.DeclareDiscreteState(NUM)
         self._tm = self.DeclareDiscreteState(NUM)
@@ -193,6 +200,9 @@ class StationSensors(LeafSystem):
             vf = context.get_discrete_state(self._vm).get_value()
             vm = self._alpha * vf + (1 - self._alpha) * (qm - prev) / \
                 self._period
+        if self._leg_v_port is not None:
+            vm = vm.copy()
+            vm[:len(cv.LEG_JOINTS)] = self._leg_v_port.Eval(context)
         ds.set_value(self._initialized, [1.0])
         ds.set_value(self._qm, qm)
         ds.set_value(self._vm, vm)
@@ -356,11 +366,140 @@ class StationInfo:
     robot_instance: object
     joint_map: model.JointMap
     terrain: object
-    impedance: IdealJointImpedance
+    impedance: object
     sensors: StationSensors
+    sea_chain: object = None
 
 
-def make_station(scenario, builder=None):
+SETPOINT_PORTS = ("joint_position_desired", "joint_velocity_desired",
+                  "joint_torque_feedforward", "joint_stiffness",
+                  "joint_damping")
+
+
+@dataclass
+class _Actuation:
+    inputs: dict              # setpoint name -> input port to export
+    joint_torque: object      # (30) port: torque estimate per joint
+    leg_velocity: object      # (12) port or None: leg velocity estimate
+    rejected: object          # (1) port: rejected setpoint count
+    impedance: object
+    sea_chain: object = None
+
+
+def _add_ideal_actuation(b, plant, robot, jm, cfg) -> _Actuation:
+    """eq. 2.20 at the bus rate as ideal joint torques."""
+    imp = b.AddSystem(IdealJointImpedance(
+        joint_map=jm, num_actuators=plant.num_actuators(),
+        num_positions=plant.num_positions(),
+        num_velocities=plant.num_velocities(), period=1.0 / cfg.bus_rate_hz))
+    imp.set_name("joint_impedance")
+    b.Connect(plant.get_state_output_port(), imp.GetInputPort("plant_state"))
+    b.Connect(imp.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    # Hands: the plant's PD holds them at zero.
+    b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(
+        2 * plant.num_actuated_dofs(robot)))).get_output_port(),
+        plant.get_desired_state_input_port(robot))
+    return _Actuation(
+        inputs={n: imp.GetInputPort(n) for n in SETPOINT_PORTS},
+        joint_torque=imp.GetOutputPort("joint_torque"), leg_velocity=None,
+        rejected=imp.GetOutputPort("rejected_setpoints"), impedance=imp)
+
+
+def _add_sea_actuation(b, plant, robot, jm, cfg) -> _Actuation:
+    """Bus -> joint impedance -> force loop -> SEAs for the legs; stiff
+    PD servos for the upper body (see thor_drake.actuation.sea_chain)."""
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import Adder, Multiplexer, RandomSource
+
+    from thor_drake.actuation.bus import CanBus
+    from thor_drake.actuation.sea_chain import (
+        add_matrix, add_sea_leg_chain, selector)
+
+    n_leg = len(cv.LEG_JOINTS)
+    nx = plant.num_multibody_states()
+    nq = plant.num_positions()
+    legs = np.arange(n_leg)           # leg joints lead CONTROLLED_JOINTS
+    upper = np.arange(n_leg, cv.NUM_CONTROLLED)
+    initial = {"joint_position_desired": model.nominal_joint_positions(),
+               "joint_velocity_desired": 0.0,
+               "joint_torque_feedforward": 0.0, "joint_stiffness": 0.0,
+               "joint_damping": 0.0}
+    bus = b.AddSystem(CanBus(
+        signals=[(n, cv.NUM_CONTROLLED, initial[n]) for n in SETPOINT_PORTS],
+        config=cfg.bus))
+    bus.set_name("can_bus")
+    if cfg.bus.drop_probability > 0:
+        u = b.AddSystem(RandomSource(RandomDistribution.kUniform, 1,
+                                     1.0 / cfg.bus.rate_hz))
+        u.set_name("can_bus_loss")
+        b.Connect(u.get_output_port(), bus.GetInputPort("uniform_sample"))
+    else:
+        b.Connect(b.AddSystem(ConstantVectorSource([1.0])).get_output_port(),
+                  bus.GetInputPort("uniform_sample"))
+    leg_rows = np.concatenate([jm.q_index[legs], nq + jm.v_index[legs]])
+    leg_state = add_matrix(b, selector(leg_rows, nx), "leg_state")
+    b.Connect(plant.get_state_output_port(), leg_state.get_input_port())
+    chain = add_sea_leg_chain(b, config=cfg,
+                              leg_state_port=leg_state.get_output_port())
+    pick_legs = selector(legs, cv.NUM_CONTROLLED)
+    for name in SETPOINT_PORTS:
+        g = add_matrix(b, pick_legs, f"{name}_legs")
+        b.Connect(bus.GetOutputPort(name), g.get_input_port())
+        b.Connect(g.get_output_port(), chain.impedance.GetInputPort(name))
+    # Actuation: SEA torques into the leg actuators, feedforward torques
+    # into the upper-body servos (added to their PD).
+    mux = b.AddSystem(Multiplexer([n_leg, cv.NUM_CONTROLLED]))
+    b.Connect(chain.bank.GetOutputPort("joint_torque"), mux.get_input_port(0))
+    b.Connect(bus.GetOutputPort("joint_torque_feedforward"),
+              mux.get_input_port(1))
+    A = np.zeros((plant.num_actuators(), n_leg + cv.NUM_CONTROLLED))
+    A[jm.actuator_index[legs], legs] = 1.0
+    A[jm.actuator_index[upper], n_leg + upper] = 1.0
+    actuation = add_matrix(b, A, "actuation_map")
+    b.Connect(mux.get_output_port(), actuation.get_input_port())
+    b.Connect(actuation.get_output_port(), plant.get_actuation_input_port())
+    # Servo targets, [q_d; v_d] in actuator order (hands held at zero).
+    dmux = b.AddSystem(Multiplexer([cv.NUM_CONTROLLED, cv.NUM_CONTROLLED]))
+    b.Connect(bus.GetOutputPort("joint_position_desired"),
+              dmux.get_input_port(0))
+    b.Connect(bus.GetOutputPort("joint_velocity_desired"),
+              dmux.get_input_port(1))
+    na = plant.num_actuators()
+    D = np.zeros((2 * na, 2 * cv.NUM_CONTROLLED))
+    D[jm.actuator_index[upper], upper] = 1.0
+    D[na + jm.actuator_index[upper], cv.NUM_CONTROLLED + upper] = 1.0
+    desired = add_matrix(b, D, "servo_targets")
+    b.Connect(dmux.get_output_port(), desired.get_input_port())
+    b.Connect(desired.get_output_port(),
+              plant.get_desired_state_input_port(robot))
+    # Torque estimates: J^T f from the load cells (legs), the commanded
+    # feedforward (upper body).
+    tmux = b.AddSystem(Multiplexer([n_leg, cv.NUM_CONTROLLED]))
+    b.Connect(chain.estimator.GetOutputPort("joint_torque_estimated"),
+              tmux.get_input_port(0))
+    b.Connect(bus.GetOutputPort("joint_torque_feedforward"),
+              tmux.get_input_port(1))
+    T = np.zeros((cv.NUM_CONTROLLED, n_leg + cv.NUM_CONTROLLED))
+    T[legs, legs] = 1.0
+    T[upper, n_leg + upper] = 1.0
+    torque = add_matrix(b, T, "joint_torque_estimate")
+    b.Connect(tmux.get_output_port(), torque.get_input_port())
+    rejected = b.AddSystem(Adder(2, 1))
+    b.Connect(chain.impedance.GetOutputPort("setpoints_rejected"),
+              rejected.get_input_port(0))
+    b.Connect(bus.GetOutputPort("frames_dropped"),
+              rejected.get_input_port(1))
+    velocity = None
+    if cfg.velocity_estimate == "sea":
+        velocity = chain.estimator.GetOutputPort("joint_velocity_estimated")
+    return _Actuation(
+        inputs={n: bus.GetInputPort(n) for n in SETPOINT_PORTS},
+        joint_torque=torque.get_output_port(), leg_velocity=velocity,
+        rejected=rejected.get_output_port(), impedance=chain.impedance,
+        sea_chain=chain)
+
+
+def make_station(scenario):
     """Builds the station diagram for ``scenario``.
 
     Returns:
@@ -369,10 +508,9 @@ def make_station(scenario, builder=None):
     from pydrake.systems.primitives import RandomSource
     from pydrake.common import RandomDistribution
 
-    if not hasattr(scenario.actuation, "bus_rate_hz"):
-        raise ThorInputError(
-            f"actuation {type(scenario.actuation).__name__} is not "
-            "available yet")
+    from thor_drake.actuation.sea_chain import SeaActuation
+
+    sea = isinstance(scenario.actuation, SeaActuation)
     b = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
         time_step=scenario.plant.time_step,
@@ -380,7 +518,12 @@ def make_station(scenario, builder=None):
         discrete_contact_approximation=(
             scenario.plant.discrete_contact_approximation)), b)
     plant.set_name("plant")
-    robot = model.add_thor(plant, "sim")
+    pd_gains = None
+    if sea:
+        a = scenario.actuation
+        pd_gains = {j: (a.servo_stiffness, a.servo_damping)
+                    for j in cv.UPPER_BODY_JOINTS}
+    robot = model.add_thor(plant, "sim", pd_gains=pd_gains)
     foot = FootMaterial()
     model.set_foot_contact_material(plant, scene_graph, robot,
                                     dataclasses.asdict(foot))
@@ -389,19 +532,10 @@ def make_station(scenario, builder=None):
     model.filter_self_collisions(plant, scene_graph, robot)
     plant.Finalize()
     jm = model.JointMap.make(plant, model_instance=robot)
-
-    period = 1.0 / scenario.actuation.bus_rate_hz
-    imp = b.AddSystem(IdealJointImpedance(
-        joint_map=jm, num_actuators=plant.num_actuators(),
-        num_positions=plant.num_positions(),
-        num_velocities=plant.num_velocities(), period=period))
-    imp.set_name("joint_impedance")
-    b.Connect(plant.get_state_output_port(), imp.GetInputPort("plant_state"))
-    b.Connect(imp.GetOutputPort("actuation"), plant.get_actuation_input_port())
-    # Hands: the plant's PD holds them at zero.
-    b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(
-        2 * plant.num_actuated_dofs(robot)))).get_output_port(),
-        plant.get_desired_state_input_port(robot))
+    if sea:
+        act = _add_sea_actuation(b, plant, robot, jm, scenario.actuation)
+    else:
+        act = _add_ideal_actuation(b, plant, robot, jm, scenario.actuation)
 
     sc = scenario.sensors
     scales = np.concatenate([
@@ -414,14 +548,16 @@ def make_station(scenario, builder=None):
         plant=plant, joint_map=jm, period=sensor_period,
         encoder_bits=sc.encoder_bits,
         velocity_filter_hz=sc.joint_velocity_filter_hz,
-        noise_scales=scales if sc.noise else np.zeros(18)))
+        noise_scales=scales if sc.noise else np.zeros(18),
+        leg_velocity_input=act.leg_velocity is not None))
     sensors.set_name("sensors")
     b.Connect(plant.get_state_output_port(),
               sensors.GetInputPort("plant_state"))
     b.Connect(plant.get_reaction_forces_output_port(),
               sensors.GetInputPort("reaction_forces"))
-    b.Connect(imp.GetOutputPort("joint_torque"),
-              sensors.GetInputPort("joint_torque"))
+    b.Connect(act.joint_torque, sensors.GetInputPort("joint_torque"))
+    if act.leg_velocity is not None:
+        b.Connect(act.leg_velocity, sensors.GetInputPort("leg_velocity"))
     if sc.noise:
         noise = b.AddSystem(RandomSource(RandomDistribution.kGaussian, 18,
                                          sensor_period))
@@ -442,10 +578,8 @@ def make_station(scenario, builder=None):
         b.Connect(push.get_output_port(),
                   plant.get_applied_spatial_force_input_port())
 
-    for name in ("joint_position_desired", "joint_velocity_desired",
-                 "joint_torque_feedforward", "joint_stiffness",
-                 "joint_damping"):
-        b.ExportInput(imp.GetInputPort(name), name)
+    for name in SETPOINT_PORTS:
+        b.ExportInput(act.inputs[name], name)
     for name in ("joint_position_measured", "joint_velocity_estimated",
                  "joint_torque_estimated", "imu_orientation",
                  "imu_angular_velocity", "foot_wrench_left",
@@ -453,12 +587,12 @@ def make_station(scenario, builder=None):
         b.ExportOutput(sensors.GetOutputPort(name), name)
     b.ExportOutput(plant.get_state_output_port(), "plant_state_true")
     b.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
-    b.ExportOutput(imp.GetOutputPort("rejected_setpoints"),
-                   "rejected_setpoints")
+    b.ExportOutput(act.rejected, "rejected_setpoints")
     b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     station = b.Build()
     station.set_name("station")
     info = StationInfo(plant=plant, scene_graph=scene_graph,
                        robot_instance=robot, joint_map=jm, terrain=terrain,
-                       impedance=imp, sensors=sensors)
+                       impedance=act.impedance, sensors=sensors,
+                       sea_chain=act.sea_chain)
     return station, info

@@ -25,7 +25,6 @@ motor-controller diagram has a single rate and linearizes with Drake:
     15-bit absolute joint encoders (Sec. 2.3.4) sampled at the same rate.
 """
 
-from __future__ import annotations
 
 import math
 from dataclasses import dataclass
