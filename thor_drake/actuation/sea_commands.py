@@ -178,10 +178,11 @@ def run_sysid(*, closed_loop=False, friction=False, duration=30.0,
     result.update({"friction": friction, "duration_s": duration,
                    "sample_rate_hz": sea_diagrams.SYSID_RATE_HZ})
     if plot is not None:
-        f, H = r["f_hz"][1:], r["H"][1:]
+        keep = (r["f_hz"] > 0) & (r["f_hz"] <= 150.0)  # excited band
+        f, H = r["f_hz"][keep], r["H"][keep]
         curves = [("H1 estimate", H, ".")]
         if model is not None:
-            curves.append((label, model[1:], "-"))
+            curves.append((label, model[keep], "-"))
         frequency.save_bode(plot, f, curves, title="SEA sysid (" + (
             "closed" if closed_loop else "open") + " loop, friction " + (
             "on" if friction else "off") + ")")

@@ -468,8 +468,12 @@ def sysid_open_loop(bank_config=None, duration=40.0, chirp_amplitude=2.5,
                          ["load_cell_force"], SYSID_RATE_HZ)
     uu, yy = res["u"][:, 0], res["load_cell_force"][:, 0]
     f, H, coh = sysid.h1_estimate(uu, yy, SYSID_RATE_HZ, nperseg=nperseg)
+    # Known pure delay of the simulated chain: a zero-order-hold plant lags
+    # the continuous one by half a sample; the symplectic-Euler plant (the
+    # central difference of eq. 2.16) has no such lag.
+    delay = 0.5 / cfg.rate_hz if cfg.discretisation == "zoh" else 0.0
     fit = sysid.fit_second_order(f, H, fmax=fmax, coherence=coh,
-                                 delay=0.5 / cfg.rate_hz)
+                                 delay=delay)
     return {"omega_n_hz": fit["omega_n_hz"], "zeta": fit["zeta"],
             "dc_gain_n_per_a": fit["dc_gain"], "fit_rms_rel": fit["rms_rel"],
             "f_hz": f, "H": H, "coherence": coh}
