@@ -60,6 +60,14 @@ class KalmanEstimator:
             rad/s^2).
         base_velocity_std: measurement std of the kinematic pelvis velocity
             and the gyro (m/s, rad/s).
+        attitude_filter_hz: corner of the complementary filter that blends
+            the integrated gyro with the AHRS attitude (Hz).  The station
+            models the AHRS attitude error as white noise per 2 ms sample
+            (0.5 deg RMS), whereas a real AHRS fuses its gyro internally and
+            its attitude error is slow: unfiltered, 0.5 deg of jitter moves
+            the kinematic pelvis (eq. 3.27) by ~7 mm per sample.  0.5 Hz
+            leaves ~0.03 deg.  0 uses the raw AHRS attitude (eq. 3.27 as
+            written).
         inject_nan_at_s: fault injection time (s); negative disables it.
     """
     rate_hz: float = 500.0
@@ -67,6 +75,7 @@ class KalmanEstimator:
     joint_velocity_std: float = 0.03
     base_accel_std: float = 5.0
     base_velocity_std: float = 0.02
+    attitude_filter_hz: float = 0.5
     inject_nan_at_s: float = -1.0
 
 
@@ -80,11 +89,43 @@ def steady_state_gain(process_var: float, measurement_var: float) -> float:
     return P / (P + R)
 
 
+def pelvis_velocity_from_contacts(w_world, p_rel, R_WP, J_P, qdot):
+    """Pelvis linear velocity with the given contact points at rest:
+    v_P = mean_c (-w x r_c - R_WP J_c qdot), r_c = p_c - p_P (world axes),
+    J_c the (3 per point) joint Jacobian of the points in the pelvis
+    frame."""
+    n = len(p_rel)
+    vc = (np.kron(np.eye(n), R_WP) @ J_P @ qdot).reshape(-1, 3)
+    return np.mean(-np.cross(w_world, p_rel) - vc, axis=0)
+
+
 def kalman_step(v_prev, u, y, dt, K):
     """One SISO step of eq. 3.28 (elementwise): A = 1, B = dT, C = 1,
     D = dT / 2."""
     v_minus = v_prev + dt * u
     return v_minus + K * (y - (v_minus + 0.5 * dt * u))
+
+
+def _exp_so3(w):
+    th = float(np.linalg.norm(w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]],
+                  [-w[1], w[0], 0.0]])
+    if th < 1e-12:
+        return np.eye(3) + K
+    return (np.eye(3) + math.sin(th) / th * K
+            + (1 - math.cos(th)) / th ** 2 * K @ K)
+
+
+def attitude_filter_step(R_prev, w_world, R_meas, dt, alpha):
+    """Complementary attitude filter: propagate with the gyro (world
+    angular velocity), then move a fraction ``alpha`` of the way to the
+    AHRS attitude along the geodesic."""
+    from thor_drake.control.tasks import rotation_error
+
+    R = _exp_so3(np.asarray(w_world) * dt) @ R_prev
+    R = _exp_so3(alpha * rotation_error(R_meas, R)) @ R
+    u, _, vt = np.linalg.svd(R)
+    return u @ vt
 
 
 def quat_to_rot(q):
@@ -180,7 +221,16 @@ class StateEstimator(LeafSystem):
             self._anchors).get_value().reshape(8, 3).copy()
         flags = context.get_discrete_state(self._flags).get_value().copy()
         qj = ev["joint_position_measured"]
-        R_WP = quat_to_rot(ev["imu_orientation"]) @ self._R_PA.T
+        R_ahrs = quat_to_rot(ev["imu_orientation"]) @ self._R_PA.T
+        w_gyro = R_ahrs @ (self._R_PA @ ev["imu_angular_velocity"])
+        if flags[0] == 0.0 or not cfg.attitude_filter_hz > 0:
+            R_WP = R_ahrs
+        else:
+            R_prev = quat_to_rot(x_prev[cm.base_q:cm.base_q + 4])
+            R_WP = attitude_filter_step(
+                R_prev, w_gyro, R_ahrs, self._dt,
+                1.0 - math.exp(-2 * math.pi * cfg.attitude_filter_hz
+                               * self._dt))
         p_P, J_P = self._corners_in_pelvis(qj)   # pelvis frame
         p_rel = p_P @ R_WP.T                      # world axes, from pelvis
         active = np.asarray(ev["support_state"]) > 0.0
@@ -211,14 +261,13 @@ class StateEstimator(LeafSystem):
         vj = kalman_step(v_prev[cm.vi], u[cm.vi],
                          ev["joint_velocity_estimated"], dt, self._Kj)
         v[cm.vi] = vj
-        w_meas = R_WP @ (self._R_PA @ ev["imu_angular_velocity"])
+        w_meas = w_gyro
         v[0:3] = kalman_step(v_prev[0:3], u[0:3], w_meas, dt, self._Kb)
         if active.any():
             idx = np.repeat(active, 4)
-            r = p_rel[idx]
-            Jw = (np.kron(np.eye(8), R_WP) @ J_P)[np.repeat(idx, 3)]
-            vc = (Jw @ vj).reshape(-1, 3)
-            v_lin = np.mean(-np.cross(v[0:3], r) - vc, axis=0)
+            v_lin = pelvis_velocity_from_contacts(
+                v[0:3], p_rel[idx], R_WP,
+                J_P[np.repeat(idx, 3)], vj)
             v[3:6] = kalman_step(v_prev[3:6], u[3:6], v_lin, dt, self._Kb)
         else:
             v[3:6] = v_prev[3:6] + dt * u[3:6]
