@@ -1,0 +1,368 @@
+"""Whole-body QP controller (Sec. 3.4): dynamics terms, eq. 3.18, statics,
+fallbacks."""
+
+import math
+
+import numpy as np
+import pytest
+
+from thor_drake import conventions as cv
+from thor_drake import model
+from thor_drake.control import wbc as mut
+from thor_drake.control.stand import (StandBehavior, StandConfig,
+                                      initial_foot_poses)
+
+
+@pytest.fixture(scope="module")
+def cm():
+    return mut.ControllerModel()
+
+
+def random_state(cm, rng, v_scale=1.0):
+    """A random configuration inside the joint limits with a random base
+    pose, and random velocities."""
+    p, ctx = cm.plant, cm.plant.CreateDefaultContext()
+    q = np.zeros(cm.nq)
+    quat = rng.normal(size=4)
+    q[cm.base_q:cm.base_q + 4] = quat / np.linalg.norm(quat)
+    q[cm.base_q + 4:cm.base_q + 7] = rng.normal(size=3)
+    q[cm.qi] = rng.uniform(cm.lower, cm.upper)
+    v = v_scale * rng.normal(size=cm.nv)
+    p.SetPositionsAndVelocities(ctx, np.concatenate([q, v]))
+    return np.concatenate([q, v])
+
+
+def test_centroidal_momentum_matrix_matches_plant_momentum(cm):
+    """A v equals the plant's spatial momentum about the CoM (1e-9)."""
+    rng = np.random.default_rng(1)
+    p = cm.plant
+    ctx = p.CreateDefaultContext()
+    for _ in range(10):
+        x = random_state(cm, rng)
+        t = cm.terms(x)
+        p.SetPositionsAndVelocities(ctx, x)
+        L = p.CalcSpatialMomentumInWorldAboutPoint(
+            ctx, p.CalcCenterOfMassPositionInWorld(ctx))
+        h = np.concatenate([L.rotational(), L.translational()])
+        assert np.linalg.norm(t.A @ x[cm.nq:] - h) <= 1e-9 * max(
+            1.0, np.linalg.norm(h))
+        # Linear rows: m * J_com (PYDRAKE_NOTES Sec. 4).
+        from pydrake.multibody.tree import JacobianWrtVariable
+        Jcom = p.CalcJacobianCenterOfMassTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, p.world_frame(), p.world_frame())
+        np.testing.assert_allclose(t.A[3:], cm.mass * Jcom, atol=1e-9)
+
+
+def _advance(cm, x, eps):
+    """The state after eps seconds at constant v (qdd = 0): joints and base
+    position move linearly, the base rotates at its (world) angular
+    velocity."""
+    from pydrake.math import RotationMatrix
+    from pydrake.common.eigen_geometry import Quaternion
+
+    from thor_drake.estimation.state_estimator import _exp_so3
+
+    q, v = x[:cm.nq].copy(), x[cm.nq:]
+    b = cm.base_q
+    quat = q[b:b + 4]
+    R = RotationMatrix(Quaternion(quat / np.linalg.norm(quat))).matrix()
+    R = _exp_so3(v[0:3] * eps) @ R
+    qq = RotationMatrix(R).ToQuaternion()
+    q[b:b + 4] = [qq.w(), qq.x(), qq.y(), qq.z()]
+    q[b + 4:b + 7] += eps * v[3:6]
+    q[cm.qi] += eps * v[cm.vi]
+    return np.concatenate([q, v])
+
+
+def test_adot_v_matches_finite_differences(cm):
+    """Adot v = d/dt (A v) at qdd = 0, central differences (error
+    O(eps^2) ~ 1e-8 relative at eps = 1e-5)."""
+    rng = np.random.default_rng(2)
+    for _ in range(6):
+        x = random_state(cm, rng)
+        eps = 1e-5
+        hp = cm.terms(_advance(cm, x, eps)).h
+        hm = cm.terms(_advance(cm, x, -eps)).h
+        fd = (hp - hm) / (2 * eps)
+        adv = cm.terms(x).Adot_v
+        assert np.linalg.norm(adv) > 1.0   # not trivially zero
+        assert np.linalg.norm(adv - fd) <= 1e-6 * np.linalg.norm(adv)
+
+
+def _stand_refs(cm, x, dcm=None):
+    q_nom = model.nominal_joint_positions()
+    feet, R = initial_foot_poses(cm, q_nom)
+    beh = StandBehavior(config=StandConfig(), foot_poses=feet, pelvis_R=R,
+                        q_reference=q_nom)
+    refs = beh.references(0.0)
+    if dcm is not None:
+        refs.dcm = dcm
+    return refs
+
+
+def _id_check(cm, core, x, sol):
+    """Plant inverse dynamics with the QP's qdd and contact forces."""
+    from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.tree import MultibodyForces
+
+    p = cm.plant
+    ctx = p.CreateDefaultContext()
+    p.SetPositionsAndVelocities(ctx, x)
+    forces = MultibodyForces(p)
+    p.CalcForceElementsContribution(ctx, forces)
+    for k, foot in enumerate(cv.FEET):
+        body = p.GetBodyByName(cv.SOLE_BODIES[foot])
+        R_WB = body.EvalPoseInWorld(ctx).rotation().matrix()
+        for j in range(4):
+            # Point and force both expressed in the sole body frame.
+            body.AddInForce(ctx, cm.corners[:, j], SpatialForce(
+                np.zeros(3), R_WB.T @ sol.f[4 * k + j]), body.body_frame(),
+                forces)
+    return p.CalcInverseDynamics(ctx, sol.qdd, forces)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_torques_equal_inverse_dynamics(cm, seed):
+    """Eq. 3.18 torques == CalcInverseDynamics(qdd, contact forces) (1e-9
+    relative) and the floating-base rows of the ID vanish (eq. 3.13 is
+    exactly the top of eq. 3.1), at moving double-support states."""
+    rng = np.random.default_rng(seed)
+    core = mut.WbcCore(mut.WholeBodyQp(), cm)
+    x = cm.default_state()
+    x[cm.qi] += 0.02 * rng.normal(size=30)
+    x[cm.nq:] = 0.2 * rng.normal(size=cm.nv)
+    com = cm.terms(x).com
+    r = core.tick(x, _stand_refs(cm, x, com + [0.01, 0.0, 0.0]),
+                  np.zeros(18), np.zeros(30))
+    assert r.status == mut.STATUS_OK
+    sol = r.solution
+    tau_id = _id_check(cm, core, x, sol)
+    assert np.linalg.norm(tau_id[cm.vi] - sol.tau) <= 1e-9 * np.linalg.norm(
+        sol.tau)
+    # Base rows: residual of the eq. 3.13 equality at solver tolerance.
+    assert np.linalg.norm(tau_id[0:6]) < 1e-3 * np.linalg.norm(sol.tau)
+    # A wrong contact point (the sphere centres, 1 cm higher) breaks it.
+    cm_bad = cm.corners.copy()
+    cm.corners = cm_bad + np.array([[0], [0], [0.01]])
+    try:
+        tau_bad = _id_check(cm, core, x, sol)
+    finally:
+        cm.corners = cm_bad
+    assert np.linalg.norm(tau_bad[cm.vi] - sol.tau) > 1e-6 * \
+        np.linalg.norm(sol.tau)
+
+
+def static_deficit_bound(cfg, mass):
+    """Relative shortfall of sum f_z below m g at a static state.
+
+    With v = 0 and the DCM at its reference, hdot_d = 0.  Scaling the
+    optimal contact coefficients rho* by s changes the net normal force F
+    and costs w_l (F - m g)^2 (linear momentum) + lambda_rho s^2 |rho*|^2;
+    every other cost only grows when F leaves m g (a non-zero momentum rate
+    needs qdd != 0).  Stationarity in s gives
+    (m g - F) / (m g) <= c / (w_l + c),  c = lambda_rho |rho*|^2 / F^2.
+    |rho|^2 / F^2 is largest when one pyramid edge carries everything
+    (rho = F sqrt(1 + mu^2)), so a priori
+    (m g - F) / (m g) <= lambda_rho (1 + mu^2) / w_l
+    (1.4e-7 for the defaults), plus the solver's equality tolerance
+    eps_abs / (m g) + eps_rel.
+    """
+    mu = cfg.friction_coefficient
+    reg = cfg.weights.rho_regularization * (1 + mu * mu) / \
+        cfg.weights.linear_momentum
+    tol = cfg.solver_tolerance / (mass * mut.GRAVITY) + cfg.solver_tolerance
+    return reg, tol
+
+
+@pytest.mark.parametrize("solver", ["osqp", "clarabel"])
+def test_static_contact_forces_sum_to_weight(cm, solver):
+    """Sum f_z = m g within the derived bound (<< 1%)."""
+    cfg = mut.WholeBodyQp(solver=solver)
+    core = mut.WbcCore(cfg, cm)
+    x = cm.default_state()
+    com = cm.terms(x).com
+    r = core.tick(x, _stand_refs(cm, x, com), np.zeros(18), np.zeros(30))
+    assert r.status == mut.STATUS_OK
+    mg = cm.mass * mut.GRAVITY
+    reg, tol = static_deficit_bound(cfg, cm.mass)
+    assert reg + tol < 0.01
+    F = r.f[:, 2].sum()
+    assert abs(F - mg) / mg <= reg + tol
+    # Both feet carry load; forces inside the friction pyramid.
+    assert r.f[:4, 2].sum() > 0.3 * mg and r.f[4:, 2].sum() > 0.3 * mg
+    mu = cfg.friction_coefficient
+    assert np.all(np.abs(r.f[:, 0]) + np.abs(r.f[:, 1])
+                  <= mu * r.f[:, 2] + 1e-6)
+
+
+def test_static_deficit_follows_regularisation(cm):
+    """Negative check of the derivation: with a heavy force regularisation
+    the shortfall is visible and equals c / (w_l + c) with c from the
+    solution's own rho (first-order stationarity), within the a priori
+    bound."""
+    cfg = mut.WholeBodyQp(solver="clarabel", solver_tolerance=1e-9)
+    cfg.weights.rho_regularization = 0.1
+    core = mut.WbcCore(cfg, cm)
+    x = cm.default_state()
+    com = cm.terms(x).com
+    r = core.tick(x, _stand_refs(cm, x, com), np.zeros(18), np.zeros(30))
+    mg = cm.mass * mut.GRAVITY
+    reg, _ = static_deficit_bound(cfg, cm.mass)
+    F = r.f[:, 2].sum()
+    deficit = (mg - F) / mg
+    rho = r.solution.rho
+    c = cfg.weights.rho_regularization * (rho @ rho) / F ** 2
+    predicted = c / (cfg.weights.linear_momentum + c)
+    assert deficit > 1e-4                      # visible
+    assert deficit <= reg
+    assert abs(deficit - predicted) <= 0.05 * predicted
+
+
+def test_dense_solvers_match_osqp(cm):
+    """quadprog (the Sec. 3.4.5 algorithm) on the program's own matrices
+    and OSQP through MathematicalProgram reach the same optimum: objective
+    within OSQP's tolerance, same qdd and net contact wrench.  (The split of
+    the internal force between the feet has curvature lambda_rho only, so
+    OSQP resolves it to ~1 N m of leg torque; the dense exact solvers agree
+    to 1e-6.)"""
+    rng = np.random.default_rng(5)
+    x = cm.default_state()
+    x[cm.qi] += 0.01 * rng.normal(size=30)
+    x[cm.nq:] = 0.1 * rng.normal(size=cm.nv)
+    com = cm.terms(x).com
+    out, obj = {}, {}
+    solvers = ["osqp", "quadprog"]
+    try:
+        import proxsuite  # noqa: F401
+        solvers.append("proxsuite")
+    except ImportError:
+        pass
+    for solver in solvers:
+        core = mut.WbcCore(mut.WholeBodyQp(solver=solver), cm)
+        r = core.tick(x, _stand_refs(cm, x, com + [0.005, -0.003, 0]),
+                      np.zeros(18), np.zeros(30))
+        assert r.status == mut.STATUS_OK
+        out[solver] = r.solution
+        H, g = core.qp.dense_matrices()[:2]
+        z = np.concatenate([r.solution.qdd, r.solution.rho])
+        obj[solver] = 0.5 * z @ H @ z + g @ z
+    a, b = out["osqp"], out["quadprog"]
+    assert obj["osqp"] >= obj["quadprog"] - 1e-6 * abs(obj["quadprog"])
+    assert obj["osqp"] - obj["quadprog"] <= 1e-4 * abs(obj["quadprog"])
+    np.testing.assert_allclose(a.qdd, b.qdd, atol=1e-3)
+    np.testing.assert_allclose(a.f.sum(axis=0), b.f.sum(axis=0), atol=0.1)
+    if "proxsuite" in out:
+        c = out["proxsuite"]
+        assert np.linalg.norm(c.tau - b.tau) <= 1e-5 * np.linalg.norm(b.tau)
+
+
+def test_program_is_built_once_and_updated_in_place(cm):
+    core = mut.WbcCore(mut.WholeBodyQp(), cm)
+    prog = core.qp.prog
+    n_costs = len(prog.GetAllCosts())
+    n_cons = len(prog.GetAllConstraints())
+    x = cm.default_state()
+    refs = _stand_refs(cm, x, cm.terms(x).com)
+    for _ in range(3):
+        core.tick(x, refs, np.zeros(18), np.zeros(30))
+    assert core.qp.prog is prog
+    assert len(prog.GetAllCosts()) == n_costs
+    assert len(prog.GetAllConstraints()) == n_cons
+    assert prog.num_vars() == 36 + 32
+
+
+def test_fallback_when_torque_limits_below_gravity_load(cm):
+    """Infeasible QP (limits at 2% of the effort limits, below the gravity
+    load): finite torques decaying from the last good ones, reported."""
+    cfg = mut.WholeBodyQp(torque_limit_scale=0.02)
+    core = mut.WbcCore(cfg, cm)
+    x = cm.default_state()
+    refs = _stand_refs(cm, x, cm.terms(x).com)
+    last = np.full(30, 10.0)
+    r = core.tick(x, refs, np.zeros(18), last)
+    # The QP is feasible (its answer is to fall); the momentum objective
+    # misses by ~m g, so the solution is reported inadmissible.
+    assert r.solution.success
+    assert r.status == mut.STATUS_INADMISSIBLE
+    assert np.all(np.isfinite(r.tau))
+    decay = math.exp(-1.0 / cfg.rate_hz / cfg.fallback_decay_s)
+    np.testing.assert_allclose(r.tau, last * decay)
+    # The same state with normal limits solves (the limits were the cause).
+    ok = mut.WbcCore(mut.WholeBodyQp(), cm).tick(x, refs, np.zeros(18),
+                                                 last)
+    assert ok.status == mut.STATUS_OK
+
+
+def _run_leaf(cm, x, cfg, ticks=3):
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+
+    sys = mut.WholeBodyController(config=cfg, controller_model=cm)
+    ctx = sys.CreateDefaultContext()
+    sys.GetInputPort("state_estimated").FixValue(ctx, x)
+    refs = _stand_refs(cm, np.nan_to_num(x))
+    sys.GetInputPort("task_references").FixValue(
+        ctx, AbstractValue.Make(refs))
+    sim = Simulator(sys, ctx)
+    sim.AdvanceTo((ticks - 0.5) / cfg.rate_hz)
+    out = {name: sys.GetOutputPort(name).Eval(ctx) for name in (
+        "joint_torque_feedforward", "solve_status", "joint_velocity_desired",
+        "joint_position_desired", "qdd_optimized")}
+    return out
+
+
+def test_leaf_system_nan_state_fallback(cm):
+    """A NaN in the estimated state: finite outputs, status reported and
+    every tick counted."""
+    x = cm.default_state()
+    x[cm.qi[3]] = np.nan
+    out = _run_leaf(cm, x, mut.WholeBodyQp(), ticks=3)
+    st = out["solve_status"]
+    assert st[0] == mut.STATUS_BAD_STATE
+    assert st[2] == 3 and st[3] == 3
+    for v in out.values():
+        assert np.all(np.isfinite(v))
+
+
+def test_leaf_system_nominal_tick(cm):
+    """At the nominal standing state the torques hold the robot: finite,
+    status ok, within the effort limits, knees loaded."""
+    x = cm.default_state()
+    out = _run_leaf(cm, x, mut.WholeBodyQp(), ticks=2)
+    st = out["solve_status"]
+    assert st[0] == mut.STATUS_OK and st[2] == 0
+    tau = out["joint_torque_feedforward"]
+    assert np.all(np.abs(tau) <= cm.effort)
+    knee = cv.index_of("l_knee_pitch")
+    assert abs(tau[knee]) > 10.0
+
+
+def test_config_validation():
+    from thor_drake.errors import ThorInputError
+
+    with pytest.raises(ThorInputError, match="solver"):
+        mut.validate_config(mut.WholeBodyQp(solver="cplex"))
+    with pytest.raises(ThorInputError, match="rate_hz"):
+        mut.validate_config(mut.WholeBodyQp(rate_hz=0.0))
+    with pytest.raises(ThorInputError, match="dcm_kp"):
+        mut.validate_config(mut.WholeBodyQp(dcm_kp=[1.0, 2.0]))
+
+
+def test_table_3_1_defaults():
+    """Defaults are Table 3.1 / Sec. 3.7."""
+    w, g = mut.WbcWeights(), mut.WbcGains()
+    assert (w.linear_momentum, w.angular_momentum, w.arms, w.waist,
+            w.contact_points, w.swing_foot_linear, w.swing_foot_angular,
+            w.pelvis_angular) == (10, 1, 6, 100, 10000, 1000, 1000, 30)
+    assert (g.arms_kp, g.arms_kd, g.waist_kp, g.waist_kd) == (15, 10, 40, 20)
+    assert g.swing_foot_kp_linear == [150, 150, 200]
+    assert g.pelvis_kp_angular == [70, 70, 30]
+    assert g.pelvis_ki_angular == [50, 50, 30]
+    cfg = mut.WholeBodyQp()
+    assert cfg.dcm_kp == [2.5, 2.5, 7.5] and cfg.dcm_ki == [0.75] * 3
+    assert cfg.joint_range_horizon_s == 0.15
+    beta = mut.friction_basis(0.6)
+    np.testing.assert_allclose(np.linalg.norm(beta, axis=0), 1.0)
+    # Every edge lies on the cone |f_t| = mu f_n.
+    np.testing.assert_allclose(np.abs(beta[0]) + np.abs(beta[1]),
+                               0.6 * beta[2])
