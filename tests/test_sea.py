@@ -435,3 +435,133 @@ def test_good_input_builds():
     mut.SeaForceController(config=_ctl(rate_hz=700.0, notch_hz=340.0))
     mut.SeaForceController(config=_ctl(notch_enabled=False, rate_hz=400.0,
                                        derivative_cutoff_hz=50.0))
+
+
+# --------------------------------------------------------------------------
+# Energy: the fixed-base THOR leg stand (Sec. 2.5.2) on the real geometry
+
+def _leg_swing(plant_dt, bank_hz, t_final, sampled_ports=False):
+    """Both legs of the ``fixed_leg`` model hanging from the welded pelvis,
+    driven by the 12-SEA bank on LegActuation with zero current, b_M = 0,
+    friction off; springs preloaded to hold gravity at q0 so the motors
+    start in balance; every joint starts at 1 rad/s.  Returns (E0, initial
+    kinetic energy, total energy every 50 ms)."""
+    from pydrake.multibody.plant import (AddMultibodyPlant,
+                                         MultibodyPlantConfig)
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    model = pytest.importorskip("thor_drake.model")
+    mech = pytest.importorskip("thor_drake.actuation.mechanisms")
+    b = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(
+        time_step=plant_dt, discrete_contact_approximation="sap",
+        use_sampled_output_ports=sampled_ports), b)
+    mi = model.add_thor(plant, "fixed_leg")
+    plant.Finalize()
+    geom = mech.make_leg_actuation()
+    cfg = SeaConfig(zeta=0.0, rate_hz=bank_hz).linearizable()
+    bank = b.AddSystem(mut.SeaBank(config=cfg, geometry=geom))
+    b.Connect(plant.get_state_output_port(mi),
+              bank.GetInputPort("joint_state"))
+    b.Connect(bank.GetOutputPort("joint_torque"),
+              plant.get_actuation_input_port(mi))
+    zero = b.AddSystem(ConstantVectorSource(np.zeros(12)))
+    b.Connect(zero.get_output_port(), bank.GetInputPort("motor_current"))
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    bc = bank.GetMyMutableContextFromRoot(ctx)
+    q0 = np.zeros(12)
+    for name, val in (("l_hip_pitch", -0.3), ("l_knee_pitch", 0.4),
+                      ("l_ankle_pitch", 0.2), ("r_hip_roll", -0.1)):
+        q0[conventions.LEG_JOINTS.index(name)] = val
+    plant.SetPositions(pc, mi, q0)
+    plant.SetVelocities(pc, mi, np.full(12, 1.0))
+    hold = geom.forces_from_torques(
+        q0, -plant.CalcGravityGeneralizedForces(pc))
+    bank.set_initial_state(bc, q0, hold)
+
+    def energy():
+        x = bc.get_discrete_state(0).CopyToVector()
+        f = cfg.spring_stiffness * (x[:12] - geom.lengths(
+            plant.GetPositions(pc, mi)))
+        return (plant.CalcKineticEnergy(pc) + plant.CalcPotentialEnergy(pc)
+                + 0.5 * cfg.mass * x[12:] @ x[12:]
+                + 0.5 * f @ f / cfg.spring_stiffness)
+
+    e0, ke0 = energy(), plant.CalcKineticEnergy(pc)
+    sim = Simulator(d, ctx)
+    out = []
+    for k in range(1, int(round(t_final / 0.05)) + 1):
+        sim.AdvanceTo(k * 0.05)
+        out.append(energy())
+    return e0, ke0, np.array(out)
+
+
+def test_energy_does_not_grow_in_undamped_leg_swing():
+    """Fixed-base THOR leg stand, plant step = bank period (0.5 ms, 2 kHz,
+    unsampled plant output ports): over 3 s the total energy never rises
+    by more than 2 % of the initial swing (kinetic) energy, and loses at
+    most 20 % of it (SAP's own slight dissipation).  The stiff ankle modes
+    (k_S J^T J on a 4-8 g m^2 foot: ~150 Hz) make this a real test: the
+    same swing with Drake's default sampled output ports (the spring then
+    sees a stale joint state) gains more than half the swing energy in
+    2 s."""
+    e0, ke0, e = _leg_swing(5e-4, 2000.0, 3.0)
+    print("leg swing 0.5 ms / 2 kHz: E0 %.3f J, KE0 %.3f J, max rise %.4f J,"
+          " max fall %.4f J" % (e0, ke0, (e - e0).max(), (e0 - e).max()))
+    assert ke0 > 3.0
+    assert (e - e0).max() < 0.02 * ke0
+    assert (e0 - e).max() < 0.20 * ke0
+    e0, ke0, e = _leg_swing(5e-4, 2000.0, 2.0, sampled_ports=True)
+    print("sampled output ports: max rise %.4f J" % (e - e0).max())
+    assert not np.all(np.isfinite(e)) or (e - e0).max() > 0.5 * ke0
+
+
+@pytest.mark.slow
+def test_leg_swing_with_1ms_plant():
+    """A 1 ms plant with a 1 kHz bank is as good as the matched 0.5 ms
+    case.  A 1 ms plant under a 2 kHz bank (multi-rate) slowly gains
+    energy; measured and printed here, explained in docs/sea.md."""
+    e0, ke0, e = _leg_swing(1e-3, 1000.0, 3.0)
+    print("leg swing 1 ms / 1 kHz: max rise %.4f J of KE0 %.3f J" % (
+        (e - e0).max(), ke0))
+    assert (e - e0).max() < 0.02 * ke0
+    e0, ke0, e = _leg_swing(1e-3, 2000.0, 3.0)
+    print("leg swing 1 ms / 2 kHz (multi-rate): rise after 3 s %.4f J" % (
+        e[-1] - e0))
+
+
+# --------------------------------------------------------------------------
+# CLI
+
+def test_cli_bode_json(capsys, tmp_path):
+    import json
+
+    from thor_drake import cli
+
+    out = tmp_path / "bode.png"
+    assert cli.main(["sea", "bode", "--closed-loop", "--plot", str(out),
+                     "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["bandwidth_hz"] == pytest.approx(
+        res["analytic_bandwidth_hz"], rel=1e-6)
+    assert {"peak_db", "peak_hz", "phase_margin_deg"} <= set(res)
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert cli.main(["sea", "bode", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["dc_gain_n_per_a"] == pytest.approx(K_F, rel=1e-9)
+    assert res["omega_n_hz"] == pytest.approx(OMEGA_N_HZ, rel=0.01)
+    assert res["zeta"] == pytest.approx(ZETA, rel=0.01)
+
+
+def test_cli_bad_input_exit_code(capsys, tmp_path):
+    from thor_drake import cli
+
+    assert cli.main(["sea", "bode", "--closed-loop", "--notch-hz",
+                     "1500"]) == 2
+    assert "notch_hz" in capsys.readouterr().err
+    assert cli.main(["sea", "sysid", "--duration", "-1"]) == 2
+    assert cli.main(["sea", "bode", "--plot",
+                     str(tmp_path / "no" / "x.png")]) == 2
