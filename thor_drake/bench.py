@@ -13,6 +13,7 @@ import importlib
 
 BENCH_MODULES = [
     "thor_drake.planning.commands",
+    "thor_drake.control.commands",
 ]
 
 

@@ -73,6 +73,9 @@ BASIS = 4
 SOLE_CORNERS = np.array([[-0.09, -0.07, -0.035], [-0.09, 0.07, -0.035],
                          [0.16, -0.07, -0.035], [0.16, 0.07, -0.035]]).T
 SOLE_DEPTH = 0.035
+#: ``*_sole_frame`` (the sole bottom, swing-foot task point) in the sole
+#: body frame.
+SOLE_FRAME_OFFSET = np.array([0.0, 0.0, -SOLE_DEPTH])
 
 
 def contact_corners(inset_m: float = 0.0) -> np.ndarray:
@@ -313,6 +316,16 @@ def friction_basis(mu: float) -> np.ndarray:
     return np.array(cols).T / math.sqrt(1.0 + mu * mu)
 
 
+def skew_stack(r) -> np.ndarray:
+    """(3n, 3): the skew matrices [r_i]x of the rows of r (n, 3), stacked."""
+    n = r.shape[0]
+    S = np.zeros((n, 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -r[:, 2], r[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = r[:, 2], -r[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -r[:, 1], r[:, 0]
+    return S.reshape(3 * n, 3)
+
+
 def skew(r) -> np.ndarray:
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]],
                      [-r[1], r[0], 0.0]])
@@ -409,23 +422,34 @@ class ControllerModel:
         Jc, Jcd, pc = [], [], []
         J_foot, Jd_foot, X_foot, V_foot = [], [], [], []
         for k in range(2):
+            # One spatial Jacobian and bias per sole body (at its origin
+            # Bo, world frame); the corners and the sole-frame origin are
+            # rigid offsets r (world axes) from Bo:
+            #   J_r = J_v - [r]x J_w,  bias_r = a_v - [r]x a_w + w x (w x r).
             fb = self.sole_body[k]
-            Jc.append(p.CalcJacobianTranslationalVelocity(
-                ctx, kV, fb, self.corners, W, W))
-            Jcd.append(p.CalcBiasTranslationalAcceleration(
-                ctx, kV, fb, self.corners, W, W).T.reshape(-1))
+            J6 = p.CalcJacobianSpatialVelocity(ctx, kV, fb, np.zeros(3), W, W)
+            a = p.CalcBiasSpatialAcceleration(ctx, kV, fb, np.zeros(3), W, W)
+            aw, av = a.rotational(), a.translational()
             X_WS = fb.CalcPoseInWorld(ctx)
-            pc.append((X_WS.rotation().matrix() @ self.corners).T
-                      + X_WS.translation())
-            sf = self.sole_frame[k]
-            J6 = p.CalcJacobianSpatialVelocity(ctx, kV, sf, np.zeros(3), W, W)
-            a = p.CalcBiasSpatialAcceleration(ctx, kV, sf, np.zeros(3), W, W)
-            J_foot.append(J6)
-            Jd_foot.append(np.concatenate([a.rotational(),
-                                           a.translational()]))
-            X_WF = sf.CalcPoseInWorld(ctx)
-            X_foot.append((X_WF.rotation().matrix(), X_WF.translation()))
-            V_foot.append(J6 @ v)
+            R = X_WS.rotation().matrix()
+            w = J6[0:3] @ v
+            vo = J6[3:6] @ v
+            r = (R @ self.corners).T                     # (4, 3)
+            Jw = J6[0:3]
+            S = skew_stack(r)                            # (12, 3)
+            Wx = skew(w)
+            Jc.append(np.tile(J6[3:6], (4, 1)) - S @ Jw)
+            Jcd.append(np.tile(av, 4) - S @ aw
+                       + (r @ (Wx @ Wx).T).reshape(-1))
+            pc.append(r + X_WS.translation())
+            rf = R @ SOLE_FRAME_OFFSET
+            Jf = J6.copy()
+            Jf[3:6] = J6[3:6] - skew(rf) @ Jw
+            J_foot.append(Jf)
+            Jd_foot.append(np.concatenate([
+                aw, av - skew(rf) @ aw + Wx @ (Wx @ rf)]))
+            X_foot.append((R, X_WS.translation() + rf))
+            V_foot.append(np.concatenate([w, vo + Wx @ rf]))
         return DynamicsTerms(
             M=M, C=C, A=A, Adot_v=Adot_v, h=A @ v, com=com, com_dot=com_dot,
             Jc=np.vstack(Jc), Jcdot_v=np.concatenate(Jcd),
@@ -469,6 +493,7 @@ class WbcProblem:
         self.beta = friction_basis(cfg.friction_coefficient)
         # Block-diagonal basis for all 8 points: (24, 32).
         self.Beta = np.kron(np.eye(NUM_CONTACTS), self.beta)
+        self._beta_tiled = np.tile(self.beta, NUM_CONTACTS)
         self.prog = MathematicalProgram()
         self.x = self.prog.NewContinuousVariables(self.nx, "x")
         nx = self.nx
@@ -486,6 +511,10 @@ class WbcProblem:
         self.box = self.prog.AddBoundingBoxConstraint(
             np.full(nx, -np.inf), np.full(nx, np.inf), self.x)
         self.last_x = None
+        W = cfg.weights
+        self._Q0 = np.diag(np.concatenate([
+            np.full(nv, 2.0 * W.qdd_regularization),
+            np.full(nx - nv, 2.0 * W.rho_regularization)]))
         self._setup_solver()
         self.terms = None
         self.leg_actuation = None
@@ -542,12 +571,12 @@ class WbcProblem:
     # -- matrices ----------------------------------------------------------
     def contact_wrench_map(self, terms: DynamicsTerms) -> np.ndarray:
         """G (6 x 32): sum_c W_c beta_c rho_c about the CoM, [k; l]."""
-        G = np.zeros((6, NUM_CONTACTS * BASIS))
-        for c in range(NUM_CONTACTS):
-            r = terms.p_corners[c] - terms.com
-            cols = slice(BASIS * c, BASIS * (c + 1))
-            G[0:3, cols] = skew(r) @ self.beta
-            G[3:6, cols] = self.beta
+        r = terms.p_corners - terms.com                  # (8, 3)
+        # Column (c, j): [r_c x beta_j; beta_j].
+        top = (skew_stack(r) @ self.beta).reshape(NUM_CONTACTS, 3, BASIS)
+        G = np.empty((6, NUM_CONTACTS * BASIS))
+        G[0:3] = top.transpose(1, 0, 2).reshape(3, -1)
+        G[3:6] = self._beta_tiled
         return G
 
     def torque_map(self, terms: DynamicsTerms):
@@ -572,11 +601,9 @@ class WbcProblem:
         r = np.concatenate([t[1] for t in task_rows])
         w = np.concatenate([t[2] for t in task_rows])
         nx = self.nx
-        Q = np.zeros((nx, nx))
+        Q = self._Q0.copy()
         JW = J.T * w
-        Q[:nv, :nv] = 2.0 * (JW @ J) + 2.0 * w_rr.qdd_regularization * \
-            np.eye(nv)
-        Q[nv:, nv:] = 2.0 * w_rr.rho_regularization * np.eye(nx - nv)
+        Q[:nv, :nv] += 2.0 * (JW @ J)
         b = np.zeros(nx)
         b[:nv] = -2.0 * (JW @ r)
         self.cost.evaluator().UpdateCoefficients(Q, b, 0.0, True)
@@ -587,6 +614,7 @@ class WbcProblem:
         self.eq.evaluator().UpdateCoefficients(Aeq, w_g - terms.Adot_v)
         # (eq. 3.15) via (eq. 3.18), and |J_l^-T tau| <= f_max.
         Tq, Tr, t0 = self.torque_map(terms)
+        self._tmap = (Tq, Tr, t0)
         lim = cm.effort * cfg.torque_limit_scale
         rows = [np.hstack([Tq, Tr])]
         lo = [-lim - t0]
@@ -615,15 +643,17 @@ class WbcProblem:
         self.box.evaluator().set_bounds(lb, ub)
 
     def _pair_inverse_transposes(self, q_ports):
-        """J_l^-T (2x2) per parallel pair at the current joint angles."""
-        out = []
+        """J_l^-T (2x2) per parallel pair at the current joint angles
+        (explicit 2x2 inverses)."""
         if self.leg_actuation is None:
-            return [np.eye(2) * 0.0 for _ in self.pairs]
-        q12 = np.asarray(q_ports[:12], float)
-        J = self.leg_actuation.jacobian(q12)
+            return [np.zeros((2, 2)) for _ in self.pairs]
+        J = self.leg_actuation.jacobian(np.asarray(q_ports[:12], float))
+        out = []
         for a, b in self.pairs:
-            Jp = J[np.ix_([a, b], [a, b])]
-            out.append(np.linalg.inv(Jp).T)
+            j11, j12, j21, j22 = J[a, a], J[a, b], J[b, a], J[b, b]
+            det = j11 * j22 - j12 * j21
+            # inv(J)^T = [[j22, -j21], [-j12, j11]] / det
+            out.append(np.array([[j22, -j21], [-j12, j11]]) / det)
         return out
 
     # -- dense matrices from the program itself ------------------------------
@@ -664,7 +694,7 @@ class WbcProblem:
                                status if not ok else "non-finite output")
         self.last_x = x
         qdd, rho = x[:nv], x[nv:]
-        Tq, Tr, t0 = self.torque_map(self.terms)
+        Tq, Tr, t0 = self._tmap
         tau = Tq @ qdd + Tr @ rho + t0                          # (eq. 3.18)
         f = (self.Beta @ rho).reshape(NUM_CONTACTS, 3)          # (eq. 3.11)
         return WbcSolution(True, qdd, rho, f, tau, dt, status)

@@ -1,0 +1,281 @@
+"""``thor-drake push-sweep`` and ``thor-drake bench wbc``.
+
+push-sweep
+    Bisects the largest push impulse (N s) a scenario survives in one
+    direction: the push keeps the scenario's duration (0.1 s default) and
+    start time (5 s default: after the single-support lift), its force is
+    scaled; "survived" = not fallen and the DCM error back under 1 cm within
+    2 s of the push end (against the true state).
+
+bench wbc
+    Per controller tick at 150 Hz-like smoothly varying double-support
+    states (nominal crouch, every joint swaying a few degrees, the DCM
+    reference drifting around the polygon centre; 8 contacts, 30 actuated
+    DOF): dynamics terms + QP coefficient update + solve, median and p99 ms.
+    In the same run the identical QPs (read back from the program) are
+    solved with the ``quadprog`` package -- Goldfarb-Idnani, the QuadProg++
+    algorithm of Sec. 3.4.5 -- and the ratio is reported.  Dissertation:
+    800 Hz (1.25 ms) on a quad-core i7; goal 2 kHz (0.5 ms).
+"""
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+DIRECTIONS = {"x": (1.0, 0.0), "-x": (-1.0, 0.0), "y": (0.0, 1.0),
+              "-y": (0.0, -1.0)}
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "push-sweep", help="largest push impulse a stand scenario survives",
+        description="Bisect the largest push impulse (N s) survived by a "
+        "scenario with the whole-body controller (not fallen, DCM error "
+        "under 1 cm within 2 s of the push end).")
+    p.add_argument("scenario", metavar="SCENARIO.yaml")
+    p.add_argument("--direction", choices=sorted(DIRECTIONS), default="x",
+                   help="push direction in world axes (x forward, y left)")
+    p.add_argument("--max-impulse", type=float, default=60.0, metavar="NS",
+                   help="upper end of the bisection (N s)")
+    p.add_argument("--tolerance", type=float, default=2.0, metavar="NS",
+                   help="stop when the bracket is narrower (N s)")
+    p.add_argument("--after", type=float, default=2.5, metavar="S",
+                   help="simulated time after the push end (s)")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="dotted.key=value")
+    p.add_argument("--json", action="store_true",
+                   help="print the result as JSON (default: a summary)")
+    p.set_defaults(func=_push_sweep)
+
+
+def _push_sweep(args) -> int:
+    from thor_drake.errors import ThorInputError
+    from thor_drake.scenario import load_scenario
+
+    if not (args.max_impulse > 0 and args.tolerance > 0 and args.after > 0):
+        raise ThorInputError("--max-impulse, --tolerance and --after must "
+                             "be > 0")
+    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    result = run_push_sweep(scenario=scenario, direction=args.direction,
+                            max_impulse_ns=args.max_impulse,
+                            tolerance_ns=args.tolerance, after_s=args.after)
+    result["scenario"] = str(args.scenario)
+    if args.json:
+        json.dump(result, sys.stdout, indent=2, sort_keys=True)
+        print()
+    else:
+        print(f"largest impulse survived ({args.direction}): "
+              f"{result['impulse_ns']:.1f} N s "
+              f"(bracket {result['bracket_ns']})")
+    return 0
+
+
+def push_trial(scenario, direction, impulse_ns, *, after_s=2.5):
+    """One run with the push scaled to ``impulse_ns``; returns a dict."""
+    import copy
+
+    from thor_drake.control.wbc import WholeBodyQp
+    from thor_drake.errors import ThorInputError
+    from thor_drake.run import run
+    from thor_drake.scenario import Push
+
+    if not isinstance(scenario.controller, WholeBodyQp):
+        raise ThorInputError("push-sweep needs a scenario with "
+                             "controller: !WholeBodyQp")
+    s = copy.deepcopy(scenario)
+    push = s.push or Push(time_s=5.0)
+    dx, dy = DIRECTIONS[direction]
+    force = impulse_ns / push.duration_s
+    s.push = Push(body=push.body, time_s=push.time_s,
+                  duration_s=push.duration_s,
+                  force_n=[dx * force, dy * force, 0.0])
+    duration = push.time_s + push.duration_s + after_s
+    m = run(scenario=s, duration=duration).metrics
+    survived = (not m["fell"] and bool(m.get("dcm_recovered"))
+                and m.get("dcm_recovery_time_s", math.inf) <= 2.0)
+    return {"impulse_ns": float(impulse_ns), "force_n": float(force),
+            "survived": bool(survived), "fell": bool(m["fell"]),
+            "dcm_error_push_max_m": m.get("dcm_error_push_max_m"),
+            "dcm_recovery_time_s": m.get("dcm_recovery_time_s"),
+            "cop_margin_min_m": m.get("cop_margin_min_m"),
+            "qp_failures": m.get("qp_failures")}
+
+
+def run_push_sweep(*, scenario, direction="x", max_impulse_ns=60.0,
+                   tolerance_ns=2.0, after_s=2.5) -> dict:
+    """Bisection of the largest survived impulse (N s)."""
+    trials = []
+    lo, hi = 0.0, float(max_impulse_ns)
+    top = push_trial(scenario, direction, hi, after_s=after_s)
+    trials.append(top)
+    if top["survived"]:
+        lo = hi
+    while hi - lo > tolerance_ns and not top["survived"]:
+        mid = 0.5 * (lo + hi)
+        t = push_trial(scenario, direction, mid, after_s=after_s)
+        trials.append(t)
+        if t["survived"]:
+            lo = mid
+        else:
+            hi = mid
+    push = scenario.push
+    return {"direction": direction, "impulse_ns": lo,
+            "bracket_ns": [lo, hi],
+            "duration_s": push.duration_s if push else 0.1,
+            "time_s": push.time_s if push else 5.0,
+            "max_impulse_survived": bool(top["survived"]),
+            "trials": trials}
+
+
+# ---------------------------------------------------------------------------
+# bench wbc
+# ---------------------------------------------------------------------------
+def add_bench_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "wbc", help="whole-body QP tick time vs quadprog",
+        description="Whole-body controller tick (dynamics terms + QP update "
+        "+ solve) over smoothly varying double-support states, with the "
+        "same QPs solved by the quadprog package (Goldfarb-Idnani) as the "
+        "same-run reference.")
+    p.add_argument("--ticks", type=int, default=300)
+    p.add_argument("--solver", default="osqp",
+                   help="osqp, clarabel, proxsuite, quadprog or all")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_bench_wbc)
+
+
+def _bench_wbc(args) -> int:
+    from thor_drake.control.wbc import SOLVERS
+    from thor_drake.errors import ThorInputError
+
+    if args.ticks < 10:
+        raise ThorInputError("--ticks must be >= 10")
+    solvers = list(SOLVERS) if args.solver == "all" else [args.solver]
+    for s in solvers:
+        if s not in SOLVERS:
+            raise ThorInputError(f"--solver must be one of {SOLVERS} or "
+                                 f"'all', got {s!r}")
+    out = {"ticks": args.ticks, "contacts": 8, "actuated_dof": 30,
+           "dissertation_rate_hz": 800.0, "goal_rate_hz": 2000.0,
+           "results": {}}
+    for s in solvers:
+        try:
+            out["results"][s] = run_bench_wbc(solver=s, ticks=args.ticks,
+                                              seed=args.seed)
+        except ThorInputError as e:
+            out["results"][s] = {"error": str(e)}
+    if args.json:
+        json.dump(out, sys.stdout, indent=2, sort_keys=True)
+        print()
+    else:
+        for s, r in out["results"].items():
+            if "error" in r:
+                print(f"{s}: {r['error']}")
+                continue
+            print(f"{s}: tick {r['tick_ms_median']:.3f} ms median, "
+                  f"{r['tick_ms_p99']:.3f} p99; solve/quadprog = "
+                  f"{r['solve_ratio_to_quadprog']:.2f}")
+    return 0
+
+
+def bench_states(cm, ticks, seed=0, rate_hz=150.0):
+    """Smoothly varying double-support states: nominal crouch, every joint
+    swaying (amplitude 0.03 rad, 0.2-1 Hz), the pelvis rocking 1 deg."""
+    from pydrake.math import RollPitchYaw
+
+    rng = np.random.default_rng(seed)
+    x0 = cm.default_state()
+    f = rng.uniform(0.2, 1.0, size=30)
+    ph = rng.uniform(0, 2 * np.pi, size=30)
+    out = []
+    for k in range(ticks):
+        t = k / rate_hz
+        x = x0.copy()
+        w = 2 * np.pi * f
+        x[cm.qi] += 0.03 * np.sin(w * t + ph)
+        x[cm.nq + cm.vi] = 0.03 * w * np.cos(w * t + ph)
+        rpy = np.radians(1.0) * np.sin(2 * np.pi * 0.5 * t + np.arange(3))
+        q = RollPitchYaw(rpy).ToQuaternion()
+        x[cm.base_q:cm.base_q + 4] = [q.w(), q.x(), q.y(), q.z()]
+        x[cm.nq:cm.nq + 3] = np.radians(1.0) * np.pi * np.cos(
+            2 * np.pi * 0.5 * t + np.arange(3))
+        out.append(x)
+    return out
+
+
+def run_bench_wbc(*, solver="osqp", ticks=300, seed=0) -> dict:
+    """Times ``ticks`` controller ticks; the same QPs with quadprog."""
+    from thor_drake import model
+    from thor_drake.control.stand import StandBehavior, StandConfig
+    from thor_drake.control.stand import initial_foot_poses
+    from thor_drake.control.wbc import (ControllerModel, WbcCore,
+                                        WholeBodyQp, solve_dense_quadprog)
+
+    cm = ControllerModel()
+    core = WbcCore(WholeBodyQp(solver=solver), cm)
+    q_nom = model.nominal_joint_positions()
+    feet, R = initial_foot_poses(cm, q_nom)
+    beh = StandBehavior(config=StandConfig(), foot_poses=feet, pelvis_R=R,
+                        q_reference=q_nom)
+    states = bench_states(cm, ticks, seed)
+    integ = np.zeros(core.N_INTEGRALS)
+    tau = np.zeros(30)
+    t_dyn, t_upd, t_solve, t_tick, t_qp, diffs, fails = ([], [], [], [],
+                                                         [], [], 0)
+    for k, x in enumerate(states):
+        refs = beh.references(0.0)
+        refs.dcm = refs.dcm + 0.01 * np.array(
+            [np.sin(0.05 * k), np.cos(0.04 * k), 0.0])
+        t0 = time.perf_counter()
+        terms = cm.terms(x)
+        t1 = time.perf_counter()
+        rows, integ, _, _ = core.task_rows(terms, refs, integ)
+        upper = np.full(8, core.rho_max)
+        core.qp.update(terms, rows, upper)
+        t2 = time.perf_counter()
+        sol = core.qp.solve()
+        t3 = time.perf_counter()
+        if not sol.success:
+            fails += 1
+        t_dyn.append(t1 - t0)
+        t_upd.append(t2 - t1)
+        t_solve.append(t3 - t2)
+        t_tick.append(t3 - t0)
+        # Reference: the identical QP with quadprog (building its
+        # constraint matrix included, as in PYDRAKE_NOTES Sec. 5).
+        m = core.qp.dense_matrices()
+        t4 = time.perf_counter()
+        ok, z, _ = solve_dense_quadprog(*m)
+        t5 = time.perf_counter()
+        t_qp.append(t5 - t4)
+        if ok and sol.success:
+            H, g = m[0], m[1]
+            zz = np.concatenate([sol.qdd, sol.rho])
+            fo = 0.5 * z @ H @ z + g @ z
+            fs = 0.5 * zz @ H @ zz + g @ zz
+            diffs.append(abs(fs - fo) / max(abs(fo), 1e-12))
+        tau = sol.tau if sol.success else tau
+
+    def ms(a, p):
+        return float(1e3 * np.percentile(np.asarray(a), p))
+    res = {
+        "solver": solver,
+        "tick_ms_median": ms(t_tick, 50), "tick_ms_p99": ms(t_tick, 99),
+        "dynamics_ms_median": ms(t_dyn, 50),
+        "update_ms_median": ms(t_upd, 50),
+        "solve_ms_median": ms(t_solve, 50), "solve_ms_p99": ms(t_solve, 99),
+        "quadprog_solve_ms_median": ms(t_qp, 50),
+        "quadprog_solve_ms_p99": ms(t_qp, 99),
+        "failures": fails,
+        "objective_rel_diff_max": float(max(diffs)) if diffs else None,
+    }
+    res["solve_ratio_to_quadprog"] = res["solve_ms_median"] / \
+        res["quadprog_solve_ms_median"]
+    res["tick_rate_hz_median"] = 1e3 / res["tick_ms_median"]
+    res["tick_rate_hz_p99"] = 1e3 / res["tick_ms_p99"]
+    res["faster_than_800hz"] = bool(res["tick_ms_p99"] < 1.25)
+    return res
