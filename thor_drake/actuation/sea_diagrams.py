@@ -25,7 +25,7 @@ import math
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
+from pydrake.systems.framework import DiagramBuilder, LeafSystem_
 from pydrake.systems.primitives import (ConstantVectorSource, MatrixGain,
                                         VectorLogSink)
 from pydrake.systems.scalar_conversion import TemplateSystem

@@ -106,8 +106,9 @@ def closed_loop_figures(f_hz, H, fmin=None, fmax=None, smooth_bins=3):
     """-3 dB bandwidth and resonant peak of an estimated closed-loop FRF.
 
     The reference level is the mean |H| of the first few bins above
-    ``fmin``; only bins up to ``fmax`` are searched; |H| is smoothed over ``smooth_bins`` bins (moving average in
-    dB) against the variance of the estimate.
+    ``fmin``; only bins up to ``fmax`` are searched; |H| is smoothed over
+    ``smooth_bins`` bins (moving average in dB) against the variance of the
+    estimate.
     """
     from thor_drake.analysis import frequency
 
