@@ -366,3 +366,27 @@ def test_table_3_1_defaults():
     # Every edge lies on the cone |f_t| = mu f_n.
     np.testing.assert_allclose(np.abs(beta[0]) + np.abs(beta[1]),
                                0.6 * beta[2])
+
+
+def test_bench_wbc_runs_and_matches_quadprog():
+    """The benchmark solves the same QPs with quadprog; no timing is
+    asserted, only that both agree and the figures are present."""
+    from thor_drake.control.commands import run_bench_wbc
+
+    r = run_bench_wbc(solver="osqp", ticks=12)
+    assert r["failures"] == 0
+    assert r["objective_rel_diff_max"] < 1e-3
+    for k in ("tick_ms_median", "tick_ms_p99", "quadprog_solve_ms_median",
+              "solve_ratio_to_quadprog"):
+        assert r[k] > 0
+
+
+def test_cli_bad_input_exit_2(capsys):
+    from thor_drake.cli import main
+
+    assert main(["bench", "wbc", "--ticks", "3"]) == 2
+    assert main(["push-sweep", "diagrams/stand_single.yaml",
+                 "--max-impulse", "-1"]) == 2
+    assert main(["push-sweep", "diagrams/stand.yaml"]) == 2
+    err = capsys.readouterr().err
+    assert "WholeBodyQp" in err
