@@ -390,3 +390,34 @@ def test_cli_bad_input_exit_2(capsys):
     assert main(["push-sweep", "diagrams/stand.yaml"]) == 2
     err = capsys.readouterr().err
     assert "WholeBodyQp" in err
+
+
+def test_actuator_force_rows_are_mechanism_forces(cm):
+    """The parallel-pair rows equal f = J_l^-T tau of the SEA mechanism
+    (actuation.mechanisms), and a low f_max binds them."""
+    from thor_drake.actuation.mechanisms import make_leg_actuation
+
+    act = make_leg_actuation()
+    x = cm.default_state()
+    refs = _stand_refs(cm, x, cm.terms(x).com + [0.01, 0.0, 0.0])
+    core = mut.WbcCore(mut.WholeBodyQp(solver="quadprog"), cm)
+    r = core.tick(x, refs, np.zeros(18), np.zeros(30))
+    assert r.status == mut.STATUS_OK
+    z = np.concatenate([r.solution.qdd, r.solution.rho])
+    H, g, Aeq, beq, C, l, u, lb, ub = core.qp.dense_matrices()
+    q12 = x[cm.qi][:12]
+    f = act.forces_from_torques(q12, r.solution.tau[:12])
+    rows = C[30:] @ z
+    # Row value = f - f0 with the bounds shifted by the same f0.
+    f0 = 0.5 * ((-2225.0 - l[30:]) + (2225.0 - u[30:]))
+    idx = [i for (a, b) in core.qp.pairs for i in (a, b)]
+    np.testing.assert_allclose(rows + f0, f[idx], rtol=1e-9, atol=1e-6)
+    peak = np.max(np.abs(f[idx]))
+    # Limit the pair actuators below the unconstrained peak: it binds.
+    cfg = mut.WholeBodyQp(solver="quadprog",
+                          actuator_force_limit_n=0.7 * peak)
+    r2 = mut.WbcCore(cfg, cm).tick(x, refs, np.zeros(18), np.zeros(30))
+    assert r2.status == mut.STATUS_OK
+    f2 = act.forces_from_torques(q12, r2.solution.tau[:12])[idx]
+    assert np.max(np.abs(f2)) <= 0.7 * peak * (1 + 1e-9)
+    assert np.max(np.abs(f2)) >= 0.7 * peak * (1 - 1e-6)

@@ -419,16 +419,20 @@ class ControllerModel:
         X[0:3, 3:6] = -skew(r)
         A = X @ M[0:6, :]
         Adot_v = X @ Cv[0:6]
-        Jc, Jcd, pc = [], [], []
+        nv = self.nv
+        Jc = np.empty((24, nv))
+        Jcd = np.empty(24)
+        pc = np.empty((8, 3))
         J_foot, Jd_foot, X_foot, V_foot = [], [], [], []
+        zero3 = np.zeros(3)
         for k in range(2):
             # One spatial Jacobian and bias per sole body (at its origin
             # Bo, world frame); the corners and the sole-frame origin are
             # rigid offsets r (world axes) from Bo:
             #   J_r = J_v - [r]x J_w,  bias_r = a_v - [r]x a_w + w x (w x r).
             fb = self.sole_body[k]
-            J6 = p.CalcJacobianSpatialVelocity(ctx, kV, fb, np.zeros(3), W, W)
-            a = p.CalcBiasSpatialAcceleration(ctx, kV, fb, np.zeros(3), W, W)
+            J6 = p.CalcJacobianSpatialVelocity(ctx, kV, fb, zero3, W, W)
+            a = p.CalcBiasSpatialAcceleration(ctx, kV, fb, zero3, W, W)
             aw, av = a.rotational(), a.translational()
             X_WS = fb.CalcPoseInWorld(ctx)
             R = X_WS.rotation().matrix()
@@ -438,10 +442,12 @@ class ControllerModel:
             Jw = J6[0:3]
             S = skew_stack(r)                            # (12, 3)
             Wx = skew(w)
-            Jc.append(np.tile(J6[3:6], (4, 1)) - S @ Jw)
-            Jcd.append(np.tile(av, 4) - S @ aw
-                       + (r @ (Wx @ Wx).T).reshape(-1))
-            pc.append(r + X_WS.translation())
+            rows = slice(12 * k, 12 * k + 12)
+            Jc[rows] = -(S @ Jw)
+            Jc[rows].reshape(4, 3, nv)[:] += J6[3:6]
+            Jcd[rows] = ((av - (S @ aw).reshape(4, 3))
+                         + r @ (Wx @ Wx).T).reshape(-1)
+            pc[4 * k:4 * k + 4] = r + X_WS.translation()
             rf = R @ SOLE_FRAME_OFFSET
             Jf = J6.copy()
             Jf[3:6] = J6[3:6] - skew(rf) @ Jw
@@ -452,8 +458,7 @@ class ControllerModel:
             V_foot.append(np.concatenate([w, vo + Wx @ rf]))
         return DynamicsTerms(
             M=M, C=C, A=A, Adot_v=Adot_v, h=A @ v, com=com, com_dot=com_dot,
-            Jc=np.vstack(Jc), Jcdot_v=np.concatenate(Jcd),
-            p_corners=np.vstack(pc), J_foot=J_foot, Jdot_v_foot=Jd_foot,
+            Jc=Jc, Jcdot_v=Jcd, p_corners=pc, J_foot=J_foot, Jdot_v_foot=Jd_foot,
             X_foot=X_foot, V_foot=V_foot,
             R_pelvis=X_WP.rotation().matrix(), q=x[self.qi].copy(), v=v,
             qj=v[self.vi].copy())
@@ -511,6 +516,9 @@ class WbcProblem:
         self.box = self.prog.AddBoundingBoxConstraint(
             np.full(nx, -np.inf), np.full(nx, np.inf), self.x)
         self.last_x = None
+        self._L = np.zeros((self.n_ineq, nx))
+        self._lo = np.zeros(self.n_ineq)
+        self._hi = np.zeros(self.n_ineq)
         W = cfg.weights
         self._Q0 = np.diag(np.concatenate([
             np.full(nv, 2.0 * W.qdd_regularization),
@@ -597,7 +605,7 @@ class WbcProblem:
         cfg, cm, nv = self.cfg, self.cm, self.nv
         self.terms = terms
         w_rr = cfg.weights
-        J = np.vstack([t[0] for t in task_rows])
+        J = np.concatenate([t[0] for t in task_rows], axis=0)
         r = np.concatenate([t[1] for t in task_rows])
         w = np.concatenate([t[2] for t in task_rows])
         nx = self.nx
@@ -616,20 +624,23 @@ class WbcProblem:
         Tq, Tr, t0 = self.torque_map(terms)
         self._tmap = (Tq, Tr, t0)
         lim = cm.effort * cfg.torque_limit_scale
-        rows = [np.hstack([Tq, Tr])]
-        lo = [-lim - t0]
-        hi = [lim - t0]
+        n = cv.NUM_CONTROLLED
+        L = self._L
+        L[:n, :nv] = Tq
+        L[:n, nv:] = Tr
+        lo, hi = self._lo, self._hi
+        lo[:n] = -lim - t0
+        hi[:n] = lim - t0
         if self.pairs:
             Jinv_T = self._pair_inverse_transposes(terms.q)
             fmax = cfg.actuator_force_limit_n
-            for (a, bb), Jit in zip(self.pairs, Jinv_T):
-                Tpair = np.vstack([rows[0][a], rows[0][bb]])
-                rows.append(Jit @ Tpair)
-                f0 = Jit @ np.array([t0[a], t0[bb]])
-                lo.append(-fmax - f0)
-                hi.append(fmax - f0)
-        self.lin.evaluator().UpdateCoefficients(
-            np.vstack(rows), np.concatenate(lo), np.concatenate(hi))
+            for i, ((a, bb), Jit) in enumerate(zip(self.pairs, Jinv_T)):
+                rr = slice(n + 2 * i, n + 2 * i + 2)
+                L[rr] = Jit @ L[[a, bb]]
+                f0 = Jit @ t0[[a, bb]]
+                lo[rr] = -fmax - f0
+                hi[rr] = fmax - f0
+        self.lin.evaluator().UpdateCoefficients(L, lo, hi)
         # (eq. 3.14) joint range, (eq. 3.16) rho >= 0.
         T = cfg.joint_range_horizon_s
         qdd_lo = (cm.lower - terms.q - T * terms.qj) * 2.0 / T ** 2
