@@ -873,8 +873,12 @@ class WbcCore:
         I = np.array(integrals, float)
         lim = g.integral_limit
         # Momentum: DCM tracking (eqs. 3.19-3.20).
-        # TODO(dcm_systems): switch to planning.dcm_systems.DcmTracker when
-        # it lands; the pure eq. 3.19/3.20 functions are used here.
+        # The pure eq. 3.19/3.20 functions of planning.dcm, called inline.
+        # planning.dcm_systems.DcmTracker holds its outputs in discrete
+        # state, so wiring it in front of this system would add one
+        # controller tick (6.7 ms) between the CoM estimate and the
+        # momentum objective.  TODO: use DcmTracker once it can run as a
+        # feedthrough stage (or when the WBC moves to a two-phase tick).
         om, omd = float(refs.omega), float(refs.omega_dot)
         dcm = terms.com + terms.com_dot / om
         dlim = cfg.dcm_integral_limit
