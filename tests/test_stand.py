@@ -126,15 +126,22 @@ def test_scenarios_load():
                       overrides=["controller.stand.mode=triple"])
 
 
-def test_short_run_metrics_and_counted_nan_fallback():
+def test_short_run_metrics_and_counted_nan_fallback(tmp_path):
     """0.6 s of stand_double with one NaN estimate at 0.3 s: the fallback
     is counted in the metrics, torques stay finite (no setpoint rejected by
-    the station), the robot stands."""
+    the station), the robot stands; the push-response plot is written."""
+    from thor_drake.control.plots import (plot_push_response,
+                                          push_response_series)
     from thor_drake.run import run
 
     s = load_scenario(DIAGRAMS / "stand_double.yaml", overrides=[
         "controller.estimator.inject_nan_at_s=0.3"])
-    m = run(scenario=s, duration=0.6).metrics
+    result = run(scenario=s, duration=0.6)
+    m = result.metrics
+    series = push_response_series(result)
+    assert series["dcm_true"].shape[0] == 3
+    plot_push_response(series, tmp_path / "fig.png")
+    assert (tmp_path / "fig.png").stat().st_size > 10000
     assert m["qp_failures"] >= 1
     assert m["qp_status_counts"].get("2", 0) >= 1
     assert m["rejected_setpoints"] == 0
