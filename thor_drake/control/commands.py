@@ -213,7 +213,7 @@ def run_bench_wbc(*, solver="osqp", ticks=300, seed=0) -> dict:
     from thor_drake.control.stand import StandBehavior, StandConfig
     from thor_drake.control.stand import initial_foot_poses
     from thor_drake.control.wbc import (ControllerModel, WbcCore,
-                                        WholeBodyQp, solve_dense_quadprog)
+                                        WholeBodyQp, DenseQuadprog)
 
     cm = ControllerModel()
     core = WbcCore(WholeBodyQp(solver=solver), cm)
@@ -222,6 +222,7 @@ def run_bench_wbc(*, solver="osqp", ticks=300, seed=0) -> dict:
     beh = StandBehavior(config=StandConfig(), foot_poses=feet, pelvis_R=R,
                         q_reference=q_nom)
     states = bench_states(cm, ticks, seed)
+    reference = DenseQuadprog()
     integ = np.zeros(core.N_INTEGRALS)
     tau = np.zeros(30)
     t_dyn, t_upd, t_solve, t_tick, t_qp, diffs, fails = ([], [], [], [],
@@ -249,7 +250,7 @@ def run_bench_wbc(*, solver="osqp", ticks=300, seed=0) -> dict:
         # constraint matrix included, as in PYDRAKE_NOTES Sec. 5).
         m = core.qp.dense_matrices()
         t4 = time.perf_counter()
-        ok, z, _ = solve_dense_quadprog(*m)
+        ok, z, _ = reference.solve(*m)
         t5 = time.perf_counter()
         t_qp.append(t5 - t4)
         if ok and sol.success:

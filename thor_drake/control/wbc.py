@@ -729,32 +729,63 @@ class WbcProblem:
             self.dense.results.info.status)
 
     def _solve_quadprog(self):
-        ok, x, status = solve_dense_quadprog(*self.dense_matrices())
-        return ok, x, status
+        if self.dense is None:
+            self.dense = DenseQuadprog()
+        return self.dense.solve(*self.dense_matrices())
+
+
+class DenseQuadprog:
+    """Goldfarb-Idnani (the ``quadprog`` package, the QuadProg++ algorithm
+    of Sec. 3.4.5) on the program's matrices.  quadprog wants
+    ``C^T x >= b`` with the equalities first; the constraint matrix is kept
+    in a buffer whose identity (bound) rows are written once per sparsity
+    pattern of finite bounds."""
+
+    def __init__(self):
+        self._key = None
+
+    def solve(self, H, g, Aeq, beq, C, l, u, lb, ub):
+        import quadprog
+
+        n = H.shape[0]
+        fl, fu = np.isfinite(l), np.isfinite(u)
+        bl, bu = np.isfinite(lb), np.isfinite(ub)
+        key = (n, Aeq.shape[0], fl.tobytes(), fu.tobytes(), bl.tobytes(),
+               bu.tobytes())
+        meq = Aeq.shape[0]
+        if key != self._key:
+            I = np.eye(n)
+            rows = meq + fl.sum() + fu.sum() + bl.sum() + bu.sum()
+            self._Ct = np.zeros((n, rows), order="F")
+            self._b = np.zeros(rows)
+            k = meq + fl.sum() + fu.sum()
+            self._Ct[:, k:k + bl.sum()] = I[bl].T
+            self._Ct[:, k + bl.sum():] = -I[bu].T
+            self._key = key
+            self._n_l = fl.sum()
+            self._n_u = fu.sum()
+        Ct, bv = self._Ct, self._b
+        Ct[:, :meq] = Aeq.T
+        k1 = meq + self._n_l
+        Ct[:, meq:k1] = C[fl].T
+        Ct[:, k1:k1 + self._n_u] = -C[fu].T
+        bv[:meq] = beq
+        bv[meq:k1] = l[fl]
+        bv[k1:k1 + self._n_u] = -u[fu]
+        k2 = k1 + self._n_u
+        nb = bl.sum()
+        bv[k2:k2 + nb] = lb[bl]
+        bv[k2 + nb:] = -ub[bu]
+        try:
+            x = quadprog.solve_qp(H, -g, Ct, bv, meq)[0]
+        except ValueError as e:
+            return False, None, str(e)
+        return True, x, "solved"
 
 
 def solve_dense_quadprog(H, g, Aeq, beq, C, l, u, lb, ub):
-    """Goldfarb-Idnani (the ``quadprog`` package, the QuadProg++ algorithm
-    of Sec. 3.4.5) on the program's matrices.  Returns (ok, x, status)."""
-    import quadprog
-
-    n = H.shape[0]
-    rows, rhs = [Aeq], [beq]
-    fl, fu = np.isfinite(l), np.isfinite(u)
-    rows += [C[fl], -C[fu]]
-    rhs += [l[fl], -u[fu]]
-    I = np.eye(n)
-    bl, bu = np.isfinite(lb), np.isfinite(ub)
-    rows += [I[bl], -I[bu]]
-    rhs += [lb[bl], -ub[bu]]
-    Cm = np.vstack(rows)
-    bm = np.concatenate(rhs)
-    try:
-        x = quadprog.solve_qp(0.5 * (H + H.T), -g, Cm.T, bm,
-                              Aeq.shape[0])[0]
-    except ValueError as e:
-        return False, None, str(e)
-    return True, x, "solved"
+    """One-off :class:`DenseQuadprog` solve; returns (ok, x, status)."""
+    return DenseQuadprog().solve(H, g, Aeq, beq, C, l, u, lb, ub)
 
 
 # ---------------------------------------------------------------------------
