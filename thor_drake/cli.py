@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "thor_drake.commands",
     "thor_drake.planning.commands",
     "thor_drake.actuation.sea_commands",
+    "thor_drake.actuation.joint_commands",
     "thor_drake.control.commands",
 ]
 

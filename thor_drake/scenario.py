@@ -108,7 +108,8 @@ class JointGains:
     The impedance law runs explicitly at the 500 Hz bus rate, so damping is
     bounded by the smallest link inertia a joint drives: B T / I must stay
     well below 2 (T = 2 ms).  The defaults respect that with the feet in the
-    air (foot about ankle: I ~ 0.005 kg m^2; hand about wrist ~ 0.002).
+    air (foot about ankle: I ~ 0.005 kg m^2; hand about the wrist yaw axis
+    ~ 0.0004 kg m^2, hence the soft wrists).
     """
     hip_yaw_stiffness: float = 1000.0
     hip_yaw_damping: float = 10.0
@@ -120,8 +121,8 @@ class JointGains:
     waist_damping: float = 20.0
     arm_stiffness: float = 150.0
     arm_damping: float = 3.0
-    wrist_stiffness: float = 20.0
-    wrist_damping: float = 0.3
+    wrist_stiffness: float = 5.0
+    wrist_damping: float = 0.05
     head_stiffness: float = 20.0
     head_damping: float = 0.3
 
@@ -252,6 +253,14 @@ def validate(s: Scenario) -> Scenario:
         raise ThorInputError("initial.xy_m must be [x, y]")
     if isinstance(s.actuation, SeaActuation):
         s.actuation.validate()
+        sea_period = 1.0 / s.actuation.sea.rate_hz
+        if abs(s.plant.time_step - sea_period) > 1e-12:
+            raise ThorInputError(
+                f"plant.time_step must equal the SEA period ({sea_period:g} "
+                f"s at actuation.sea.rate_hz {s.actuation.sea.rate_hz:g}) "
+                f"with !SeaActuation, got {s.plant.time_step:g}: a plant "
+                "slower than the SEA bank pumps energy into the stiff ankle "
+                "modes (docs/sea.md)")
     _positive("actuation.bus_rate_hz", s.actuation.bus_rate_hz)
     period = 1.0 / s.actuation.bus_rate_hz
     ratio = period / s.plant.time_step

@@ -516,7 +516,12 @@ def make_station(scenario):
         time_step=scenario.plant.time_step,
         contact_model=scenario.plant.contact_model,
         discrete_contact_approximation=(
-            scenario.plant.discrete_contact_approximation)), b)
+            scenario.plant.discrete_contact_approximation),
+        # Output ports from the current state, not sampled at the last step:
+        # the SEA bank's spring torque is a direct function of the joint
+        # angles, and sampled outputs pump energy into the stiff ankle modes
+        # (docs/sea.md).
+        use_sampled_output_ports=False), b)
     plant.set_name("plant")
     pd_gains = None
     if sea:

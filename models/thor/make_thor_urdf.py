@@ -319,13 +319,16 @@ def build():
         chain = [
             ("hip_yaw", "hip_yaw_link", (0, s * HIP_Y, HIP_YAW_Z), (0, 0, 1),
              ("cylinder", (0.05, 0.05)), (0, 0, 0), None),
+            # The thigh and shank boxes span the SEAs mounted along them
+            # (two per segment), which sets their inertia about the leg's
+            # long axis (the hip yaw inertia).
             ("hip_roll", "hip_roll_link", (0, 0, 0), (1, 0, 0),
-             ("box", (0.10, 0.10, 0.10)), (0, 0, -0.04), None),
+             ("box", (0.15, 0.15, 0.10)), (0, 0, -0.04), None),
             ("hip_pitch", "thigh", (0, 0, HIP_PITCH_Z), (0, 1, 0),
-             ("box", (0.11, 0.11, THIGH)), (0, 0, -THIGH / 2),
+             ("box", (0.17, 0.17, THIGH)), (0, 0, -THIGH / 2),
              [((0, 0, -THIGH / 2), sphere(0.06))]),
             ("knee_pitch", "shank", (0, 0, -THIGH), (0, 1, 0),
-             ("box", (0.09, 0.09, SHANK)), (0, 0, -SHANK / 2),
+             ("box", (0.14, 0.14, SHANK)), (0, 0, -SHANK / 2),
              [((0.0, 0, 0), sphere(0.06)),
               ((0, 0, -SHANK / 2), sphere(0.05))]),
             ("ankle_pitch", "ankle_pitch_link", (0, 0, -SHANK), (0, 1, 0),

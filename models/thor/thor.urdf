@@ -321,11 +321,11 @@
     <inertial>
       <origin xyz="0 0 -0.04" rpy="0 0 0"/>
       <mass value="1.6"/>
-      <inertia ixx="0.00266667" ixy="0" ixz="0" iyy="0.00266667" iyz="0" izz="0.00266667"/>
+      <inertia ixx="0.00433333" ixy="0" ixz="0" iyy="0.00433333" iyz="0" izz="0.006"/>
     </inertial>
     <visual>
       <origin xyz="0 0 -0.04" rpy="0 0 0"/>
-      <geometry><box size="0.1 0.1 0.1"/></geometry>
+      <geometry><box size="0.15 0.15 0.1"/></geometry>
       <material name="l_hip_roll_link_color"><color rgba="0.25 0.25 0.3 1"/></material>
     </visual>
   </link>
@@ -333,11 +333,11 @@
     <inertial>
       <origin xyz="0 0 -0.175" rpy="0 0 0"/>
       <mass value="4"/>
-      <inertia ixx="0.0448667" ixy="0" ixz="0" iyy="0.0448667" iyz="0" izz="0.00806667"/>
+      <inertia ixx="0.0504667" ixy="0" ixz="0" iyy="0.0504667" iyz="0" izz="0.0192667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 -0.175" rpy="0 0 0"/>
-      <geometry><box size="0.11 0.11 0.35"/></geometry>
+      <geometry><box size="0.17 0.17 0.35"/></geometry>
       <material name="l_thigh_color"><color rgba="0.75 0.75 0.78 1"/></material>
     </visual>
     <collision name="l_thigh_collision_0">
@@ -349,11 +349,11 @@
     <inertial>
       <origin xyz="0 0 -0.175" rpy="0 0 0"/>
       <mass value="3"/>
-      <inertia ixx="0.03265" ixy="0" ixz="0" iyy="0.03265" iyz="0" izz="0.00405"/>
+      <inertia ixx="0.035525" ixy="0" ixz="0" iyy="0.035525" iyz="0" izz="0.0098"/>
     </inertial>
     <visual>
       <origin xyz="0 0 -0.175" rpy="0 0 0"/>
-      <geometry><box size="0.09 0.09 0.35"/></geometry>
+      <geometry><box size="0.14 0.14 0.35"/></geometry>
       <material name="l_shank_color"><color rgba="0.75 0.75 0.78 1"/></material>
     </visual>
     <collision name="l_shank_collision_0">
@@ -433,11 +433,11 @@
     <inertial>
       <origin xyz="0 0 -0.04" rpy="0 0 0"/>
       <mass value="1.6"/>
-      <inertia ixx="0.00266667" ixy="0" ixz="0" iyy="0.00266667" iyz="0" izz="0.00266667"/>
+      <inertia ixx="0.00433333" ixy="0" ixz="0" iyy="0.00433333" iyz="0" izz="0.006"/>
     </inertial>
     <visual>
       <origin xyz="0 0 -0.04" rpy="0 0 0"/>
-      <geometry><box size="0.1 0.1 0.1"/></geometry>
+      <geometry><box size="0.15 0.15 0.1"/></geometry>
       <material name="r_hip_roll_link_color"><color rgba="0.25 0.25 0.3 1"/></material>
     </visual>
   </link>
@@ -445,11 +445,11 @@
     <inertial>
       <origin xyz="0 0 -0.175" rpy="0 0 0"/>
       <mass value="4"/>
-      <inertia ixx="0.0448667" ixy="0" ixz="0" iyy="0.0448667" iyz="0" izz="0.00806667"/>
+      <inertia ixx="0.0504667" ixy="0" ixz="0" iyy="0.0504667" iyz="0" izz="0.0192667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 -0.175" rpy="0 0 0"/>
-      <geometry><box size="0.11 0.11 0.35"/></geometry>
+      <geometry><box size="0.17 0.17 0.35"/></geometry>
       <material name="r_thigh_color"><color rgba="0.75 0.75 0.78 1"/></material>
     </visual>
     <collision name="r_thigh_collision_0">
@@ -461,11 +461,11 @@
     <inertial>
       <origin xyz="0 0 -0.175" rpy="0 0 0"/>
       <mass value="3"/>
-      <inertia ixx="0.03265" ixy="0" ixz="0" iyy="0.03265" iyz="0" izz="0.00405"/>
+      <inertia ixx="0.035525" ixy="0" ixz="0" iyy="0.035525" iyz="0" izz="0.0098"/>
     </inertial>
     <visual>
       <origin xyz="0 0 -0.175" rpy="0 0 0"/>
-      <geometry><box size="0.09 0.09 0.35"/></geometry>
+      <geometry><box size="0.14 0.14 0.35"/></geometry>
       <material name="r_shank_color"><color rgba="0.75 0.75 0.78 1"/></material>
     </visual>
     <collision name="r_shank_collision_0">

@@ -16,9 +16,8 @@ saturation are switchable (``SeaConfig.linearizable()``) so that Drake's
 ``Linearize`` sees a smooth, deterministic system.  See docs/sea.md.
 """
 
-from __future__ import annotations
-
 import dataclasses
+from typing import Optional
 import math
 from dataclasses import dataclass
 
@@ -232,7 +231,7 @@ class SeaForceControllerConfig:
     derivative_cutoff_hz: float = 50.0
     feedforward_enabled: bool = True
     notch_enabled: bool = True
-    notch_hz: tuple | None = None
+    notch_hz: Optional[list[float]] = None
     notch_q: float = 5.0
     dob_enabled: bool = True
     dob_cutoff_hz: float = 30.0
