@@ -45,8 +45,8 @@ Safe fallback (documented, counted): if the estimated state is not finite,
 the solver fails, its output is not finite, or the solution is
 inadmissible (its linear momentum rate misses the objective by more than
 ``max_momentum_error_ratio`` m g: e.g. torque limits below the gravity
-load, where the QP is still feasible but its answer is to fall), the controller outputs the
-last good torques decaying to zero with time constant
+load, where the QP is still feasible but its answer is to fall), the
+controller outputs the last good torques decaying to zero with time constant
 ``fallback_decay_s``, while the station's low-level joint damping stays on
 ("decaying to damping"); the QP coefficients are never updated with NaN.
 A NaN torque is never output.
@@ -458,8 +458,8 @@ class ControllerModel:
             V_foot.append(np.concatenate([w, vo + Wx @ rf]))
         return DynamicsTerms(
             M=M, C=C, A=A, Adot_v=Adot_v, h=A @ v, com=com, com_dot=com_dot,
-            Jc=Jc, Jcdot_v=Jcd, p_corners=pc, J_foot=J_foot, Jdot_v_foot=Jd_foot,
-            X_foot=X_foot, V_foot=V_foot,
+            Jc=Jc, Jcdot_v=Jcd, p_corners=pc, J_foot=J_foot,
+            Jdot_v_foot=Jd_foot,            X_foot=X_foot, V_foot=V_foot,
             R_pelvis=X_WP.rotation().matrix(), q=x[self.qi].copy(), v=v,
             qj=v[self.vi].copy())
 
