@@ -186,9 +186,15 @@ def test_stand_single_push_recovery():
     t = 5 s: recovers (DCM error < 1 cm within 2 s), CoP inside the foot."""
     from thor_drake.run import run
 
-    m = run(scenario=load_scenario(DIAGRAMS / "stand_single.yaml"),
-            duration=7.5).metrics
+    result = run(scenario=load_scenario(DIAGRAMS / "stand_single.yaml"),
+                 duration=7.5)
+    m = result.metrics
     assert not m["fell"]
+    # The left sole was lifted 5 cm and is still up (true state).
+    plant = result.built.info.plant
+    pc = result.built.plant_context(result.context)
+    z = plant.GetFrameByName("l_sole_frame").CalcPoseInWorld(pc)
+    assert abs(z.translation()[2] - 0.05) < 0.005
     assert m["dcm_error_push_max_m"] > 0.02          # the push did act
     assert m["dcm_recovery_time_s"] <= 2.0
     assert m["dcm_recovered"]
