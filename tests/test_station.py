@@ -181,3 +181,62 @@ def test_grass_sinks_more_than_cement_under_the_standing_robot():
     assert sink_grass > 5 * max(sink_cement, 1e-6)
     m = result.metrics
     assert m["contact_force_z_over_weight"] == pytest.approx(1.0, abs=0.02)
+
+
+SEA_STAND = STAND.parent / "stand_sea.yaml"
+
+
+@pytest.mark.slow
+def test_sea_stand_holds_the_weight_through_the_force_loop():
+    """actuation: !SeaActuation: the same setpoint ports drive the legs
+    through bus, joint impedance, force loop and SEAs; THOR stands, and the
+    load-cell torque estimates agree with the true SEA torques."""
+    result = run(scenario=load_scenario(SEA_STAND), duration=1.5)
+    m = result.metrics
+    assert not m["fell"]
+    assert m["contact_force_z_over_weight"] == pytest.approx(1.0, abs=0.02)
+    info = result.built.info
+    chain = info.sea_chain
+    ctx = result.context
+    est = chain.estimator.GetOutputPort("joint_torque_estimated").Eval(
+        chain.estimator.GetMyContextFromRoot(ctx))
+    true = chain.bank.GetOutputPort("joint_torque").Eval(
+        chain.bank.GetMyContextFromRoot(ctx))
+    # Load-cell noise (2 N) and ADC steps through moment arms < 0.1 m.
+    np.testing.assert_allclose(est, true, atol=2.0)
+    station_ctx = result.built.station.GetMyContextFromRoot(ctx)
+    reported = result.built.station.GetOutputPort(
+        "joint_torque_estimated").Eval(station_ctx)[:12]
+    np.testing.assert_allclose(reported, est, atol=5.0)
+
+
+def test_sea_scenario_must_step_the_plant_at_the_force_loop_rate():
+    from thor_drake.errors import ThorInputError
+
+    with pytest.raises(ThorInputError, match="plant.time_step must equal"):
+        load_scenario(SEA_STAND, overrides=["plant.time_step=0.001"])
+    with pytest.raises(ThorInputError, match="rates must be equal"):
+        load_scenario(SEA_STAND, overrides=[
+            "actuation.impedance.rate_hz=1000.0"])
+
+
+def test_sea_station_rejects_nan_setpoints_before_the_actuators():
+    """A NaN setpoint frame never reaches the SEAs: the bus drops it (held
+    last frame) and counts it."""
+    scenario = load_scenario(SEA_STAND)
+    built = build_diagram(scenario)
+    with quiet_drake_warnings():
+        simulator = Simulator(built.diagram)
+    ctx = simulator.get_mutable_context()
+    set_initial_conditions(built, ctx)
+    station = built.station
+    sctx = station.GetMyContextFromRoot(ctx)
+    bad = np.zeros(30)
+    bad[3] = np.nan
+    station.GetInputPort("joint_torque_feedforward").FixValue(sctx, bad)
+    simulator.AdvanceTo(0.02)
+    assert station.GetOutputPort("rejected_setpoints").Eval(sctx)[0] >= 9
+    chain = built.info.sea_chain
+    f = chain.impedance.GetOutputPort("force_desired").Eval(
+        chain.impedance.GetMyContextFromRoot(ctx))
+    assert np.all(np.isfinite(f))
