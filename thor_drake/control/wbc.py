@@ -891,6 +891,14 @@ class WbcCore:
         self.dt = 1.0 / cfg.rate_hz
         self.w_j, self.kp_j, self.kd_j = joint_task_vectors(cfg)
         self.rho_max = 2.0 * self.cm.mass * GRAVITY
+        # Constant task Jacobians: joint selection (eq. 3.21 rows) and the
+        # pelvis angular rows (the base angular velocity is w_WP, world).
+        self._J_joint, _, self._w_joint = joint_task_rows(
+            self.cm, np.zeros(cv.NUM_CONTROLLED), self.w_j)
+        self._joint_keep = np.asarray(self.w_j) > 0
+        self._J_pelvis = np.zeros((3, self.cm.nv))
+        self._J_pelvis[:, 0:3] = np.eye(3)
+        self._w_pelvis = np.full(3, cfg.weights.pelvis_angular)
 
     def task_rows(self, terms: DynamicsTerms, refs, integrals):
         """Builds the eq. 3.17 rows; returns (rows, new integrals, dcm
@@ -923,7 +931,8 @@ class WbcCore:
         # Joints (eq. 3.21): arms, waist, head.
         qdd_d = tasks.joint_pd(refs.q, refs.qd, refs.qdd, terms.q, terms.qj,
                                self.kp_j, self.kd_j)
-        rows.append(joint_task_rows(cm, qdd_d, self.w_j))
+        rows.append((self._J_joint, qdd_d[self._joint_keep],
+                     self._w_joint))
         # Pelvis orientation (eq. 3.22, angular only; Sec. 3.7 integral).
         e = tasks.rotation_error(refs.pelvis_R, terms.R_pelvis)
         I[3:6] = np.clip(I[3:6] + dt * e, -lim, lim)
@@ -932,9 +941,7 @@ class WbcCore:
                                   terms.v[0:3], g.pelvis_kp_angular,
                                   g.pelvis_kd_angular, I[3:6],
                                   g.pelvis_ki_angular)
-        Jp = np.zeros((3, cm.nv))
-        Jp[:, 0:3] = np.eye(3)   # base angular velocity is w_WP (world)
-        rows.append((Jp, wd, np.full(3, W.pelvis_angular)))
+        rows.append((self._J_pelvis, wd, self._w_pelvis))
         # Feet: contact corners (active) or swing-foot task.
         active = np.asarray(refs.support) > 0.0
         c_rows = contact_task_rows(terms, np.repeat(active, 4),
