@@ -6,7 +6,7 @@ terrain: !Cement {}
 initial:
   crouch_rad: 0.54
   drop_height_m: 0.02
-actuation:
+actuation: !IdealActuation
   bus_rate_hz: 500.0
 controller: !PostureHold
   gains:

@@ -8,7 +8,7 @@ terrain: !Cement {}
 initial:
   crouch_rad: 0.54
   drop_height_m: 0.005
-actuation:
+actuation: !IdealActuation
   bus_rate_hz: 500.0
 controller: !WholeBodyQp
   rate_hz: 150.0

@@ -1,0 +1,39 @@
+"""Chapter 3's stand tests through the SEA chain (issue 6's second pass):
+the whole-body QP's setpoints reach the legs over the bus, through joint
+impedance, the force loop and the series elastic actuators."""
+
+from pathlib import Path
+
+import pytest
+
+from thor_drake.actuation.sea_chain import SeaActuation
+from thor_drake.run import run
+from thor_drake.scenario import load_scenario
+
+DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
+
+
+@pytest.mark.slow
+def test_stand_double_through_the_seas():
+    """10 s in double support: not fallen, steady DCM error < 5 mm."""
+    scenario = load_scenario(DIAGRAMS / "stand_double_sea.yaml")
+    assert isinstance(scenario.actuation, SeaActuation)
+    m = run(scenario=scenario).metrics
+    assert not m["fell"]
+    assert m["dcm_error_max_m"] < 0.005
+    assert m["cop_margin_min_m"] > 0
+    assert m["qp_failures"] == 0 and m["rejected_setpoints"] == 0
+
+
+@pytest.mark.slow
+def test_stand_single_push_recovery_through_the_seas():
+    """On the right foot, 20 N s on the torso's back at 5 s: recovers (DCM
+    error back under 1 cm within 2 s), F/T-measured CoP inside the foot."""
+    result = run(scenario=load_scenario(DIAGRAMS / "stand_single_sea.yaml"),
+                 duration=7.5)
+    m = result.metrics
+    assert not m["fell"]
+    assert m["dcm_error_push_max_m"] > 0.02
+    assert m["dcm_recovered"] and m["dcm_recovery_time_s"] <= 2.0
+    assert m["cop_margin_min_m"] > 0
+    assert m["qp_failures"] == 0
