@@ -37,3 +37,17 @@ def test_stand_single_push_recovery_through_the_seas():
     assert m["dcm_recovered"] and m["dcm_recovery_time_s"] <= 2.0
     assert m["cop_margin_min_m"] > 0
     assert m["qp_failures"] == 0
+
+
+@pytest.mark.slow
+def test_stand_double_with_setpoint_conditioning():
+    """Sec. 3.6.1's setpoint conditioning (torque notch eq. 3.23, leaky
+    integrated velocity and position setpoints eq. 3.24) between the QP and
+    the bus: wired in, and THOR still stands with the DCM error < 5 mm."""
+    scenario = load_scenario(DIAGRAMS / "stand_double_sea.yaml",
+                             overrides=["controller.setpoints={}"])
+    result = run(scenario=scenario, duration=6.0)
+    assert "setpoint_conditioner" in result.built.diagram.GetGraphvizString()
+    m = result.metrics
+    assert not m["fell"]
+    assert m["dcm_error_max_m"] < 0.005

@@ -150,7 +150,7 @@ class SetpointConditioner(LeafSystem):
     """
 
     def __init__(self, *, period: float, config: SetpointConfig = None,
-                 alpha=None):
+                 alpha=None, initial_position=None):
         super().__init__()
         config = config or SetpointConfig()
         alpha = default_alpha(config) if alpha is None else alpha
@@ -163,7 +163,10 @@ class SetpointConditioner(LeafSystem):
         self._q = self.DeclareVectorInputPort("joint_position_estimated", n)
         self._v = self.DeclareVectorInputPort("joint_velocity_estimated", n)
         self._groups = {k: self.DeclareDiscreteState(n)
-                        for k in ("z1", "z2", "v", "q", "tau")}
+                        for k in ("z1", "z2", "v", "tau")}
+        q0 = np.zeros(n) if initial_position is None else initial_position
+        self._groups["q"] = self.DeclareDiscreteState(
+            np.asarray(q0, dtype=float))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareStateOutputPort("joint_torque_feedforward",
                                     self._groups["tau"])

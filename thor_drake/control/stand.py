@@ -241,11 +241,17 @@ def add_whole_body_controller(builder, station, info, scenario):
                     wbc.GetInputPort("state_estimated"))
     builder.Connect(beh.GetOutputPort("task_references"),
                     wbc.GetInputPort("task_references"))
+    period = 1.0 / cfg.rate_hz
+    conditioned = ()
+    if cfg.setpoints is not None:
+        conditioned = _add_setpoint_conditioner(builder, station, est, wbc,
+                                                cm, cfg, q_nom)
     for name in ("joint_position_desired", "joint_velocity_desired",
                  "joint_torque_feedforward", "joint_stiffness",
                  "joint_damping"):
-        builder.Connect(wbc.GetOutputPort(name), station.GetInputPort(name))
-    period = 1.0 / cfg.rate_hz
+        if name not in conditioned:
+            builder.Connect(wbc.GetOutputPort(name),
+                            station.GetInputPort(name))
     for port, name in (("solve_status", "log_wbc_status"),
                        ("wbc_log", "log_wbc"),
                        ("cop_optimized", "log_wbc_cop")):
@@ -254,6 +260,47 @@ def add_whole_body_controller(builder, station, info, scenario):
     lg = LogVectorOutput(beh.GetOutputPort("support_state"), builder, period)
     lg.set_name("log_support")
     return {"estimator": est, "behavior": beh, "wbc": wbc}
+
+
+def _add_setpoint_conditioner(builder, station, est, wbc, cm, cfg, q_nom):
+    """WBC torques and accelerations -> eqs. 3.23-3.24 -> station."""
+    from pydrake.systems.primitives import MatrixGain
+
+    from thor_drake.control.setpoints import SetpointConditioner
+
+    cond = builder.AddSystem(SetpointConditioner(
+        period=1.0 / cfg.rate_hz, config=cfg.setpoints,
+        initial_position=q_nom))
+    cond.set_name("setpoint_conditioner")
+    nq, nv = cm.nq, cm.nv
+
+    def pick(rows, size, name):
+        S = np.zeros((len(rows), size))
+        S[np.arange(len(rows)), rows] = 1.0
+        g = builder.AddSystem(MatrixGain(S))
+        g.set_name(name)
+        return g
+
+    qdd = pick(cm.vi, nv, "qdd_joints")
+    builder.Connect(wbc.GetOutputPort("qdd_optimized"), qdd.get_input_port())
+    q_est = pick(cm.qi, nq + nv, "q_joints_estimated")
+    v_est = pick(nq + cm.vi, nq + nv, "v_joints_estimated")
+    for g in (q_est, v_est):
+        builder.Connect(est.GetOutputPort("state_estimated"),
+                        g.get_input_port())
+    builder.Connect(wbc.GetOutputPort("joint_torque_feedforward"),
+                    cond.GetInputPort("joint_torque_optimized"))
+    builder.Connect(qdd.get_output_port(),
+                    cond.GetInputPort("joint_acceleration_optimized"))
+    builder.Connect(q_est.get_output_port(),
+                    cond.GetInputPort("joint_position_estimated"))
+    builder.Connect(v_est.get_output_port(),
+                    cond.GetInputPort("joint_velocity_estimated"))
+    out = ("joint_torque_feedforward", "joint_velocity_desired",
+           "joint_position_desired")
+    for name in out:
+        builder.Connect(cond.GetOutputPort(name), station.GetInputPort(name))
+    return out
 
 
 # ---------------------------------------------------------------------------

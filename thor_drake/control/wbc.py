@@ -56,10 +56,12 @@ import dataclasses as dc
 import math
 import time
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
 from thor_drake import conventions as cv
+from thor_drake.control.setpoints import SetpointConfig
 from thor_drake.control.stand import StandConfig
 from thor_drake.errors import ThorInputError
 from thor_drake.estimation.state_estimator import KalmanEstimator
@@ -234,6 +236,12 @@ class WholeBodyQp:
         low_level: damping/stiffness sent to the station.
         estimator: the state estimator (Sec. 3.6.2).
         stand: the stand behaviour.
+        setpoints: optional setpoint conditioning on the way to the bus
+            (Sec. 3.6.1: torque notch eq. 3.23, velocity and position
+            setpoints by leaky integration of the optimized accelerations,
+            eq. 3.24).  Unset: the torques go out as optimized, the
+            position setpoint is the estimated position and the velocity
+            setpoint the estimate advanced by half a tick.
     """
     rate_hz: float = 150.0
     solver: str = "osqp"
@@ -256,6 +264,7 @@ class WholeBodyQp:
     low_level: LowLevelGains = dc.field(default_factory=LowLevelGains)
     estimator: KalmanEstimator = dc.field(default_factory=KalmanEstimator)
     stand: StandConfig = dc.field(default_factory=StandConfig)
+    setpoints: Optional[SetpointConfig] = None
 
 
 def validate_config(cfg: WholeBodyQp) -> WholeBodyQp:
