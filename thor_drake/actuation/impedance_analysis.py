@@ -29,6 +29,7 @@ from thor_drake.actuation.joint_space import (
     SETPOINTS, JointEstimatorConfig, JointImpedanceConfig,
     JointImpedanceController_, JointStateEstimator_)
 from thor_drake.actuation.mechanisms import make_leg_actuation
+from thor_drake.actuation.sea_chain import wire_motor_controller
 from thor_drake.actuation.sea import (
     SeaBank_, SeaConfig, SeaForceController_, SeaForceControllerConfig)
 
@@ -148,30 +149,16 @@ def build_impedance_loop(*, stiffness, damping, q0=None,
     b.Connect(load.get_output_port(), bank.GetInputPort("joint_state"))
     b.Connect(bank.GetOutputPort("joint_torque"),
               load.GetInputPort("joint_torque"))
-    b.Connect(bank.GetOutputPort("load_cell_force"),
-              est.GetInputPort("load_cell_force"))
-    b.Connect(bank.GetOutputPort("motor_angle"),
-              est.GetInputPort("motor_angle"))
     # Joint position: the load's q (no quantization in the linear model).
     from pydrake.systems.primitives import MatrixGain_
 
     pick_q = b.AddSystem(MatrixGain_[float](np.hstack([np.eye(N),
                                                        np.zeros((N, N))])))
     b.Connect(load.get_output_port(), pick_q.get_input_port())
-    b.Connect(pick_q.get_output_port(),
-              est.GetInputPort("joint_position_measured"))
-    b.Connect(pick_q.get_output_port(), imp.GetInputPort("joint_position"))
-    v_port = ("joint_velocity_estimated" if velocity == "sea" else
-              "joint_velocity_encoder")
-    b.Connect(est.GetOutputPort(v_port), imp.GetInputPort("joint_velocity"))
-    b.Connect(est.GetOutputPort("actuator_velocity_estimated"),
-              imp.GetInputPort("actuator_velocity"))
-    b.Connect(imp.GetOutputPort("force_desired"),
-              fc.GetInputPort("force_desired"))
-    b.Connect(bank.GetOutputPort("load_cell_force"),
-              fc.GetInputPort("force_measured"))
-    b.Connect(fc.GetOutputPort("motor_current"),
-              bank.GetInputPort("motor_current"))
+    wire_motor_controller(b, bank=bank, force_controller=fc, impedance=imp,
+                          estimator=est,
+                          joint_position_port=pick_q.get_output_port(),
+                          velocity=velocity)
     values = {"joint_position_desired": q0, "joint_velocity_desired": 0 * q0,
               "joint_torque_feedforward": tau_g,
               "joint_stiffness": np.asarray(stiffness, float),

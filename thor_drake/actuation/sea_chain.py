@@ -151,17 +151,35 @@ def add_sea_leg_chain(builder, *, config: SeaActuation, leg_state_port,
     enc.set_name(name_prefix + "joint_encoders")
     b.Connect(leg_state_port, bank.GetInputPort("joint_state"))
     b.Connect(leg_state_port, enc.GetInputPort("joint_state"))
+    wire_motor_controller(
+        b, bank=bank, force_controller=fc, impedance=imp, estimator=est,
+        joint_position_port=enc.GetOutputPort("joint_position_measured"),
+        velocity=config.velocity_estimate)
+    return SeaLegChain(bank=bank, force_controller=fc, impedance=imp,
+                       estimator=est, encoders=enc)
+
+
+def wire_motor_controller(b, *, bank, force_controller, impedance,
+                          estimator, joint_position_port, velocity="sea"):
+    """The motor controller's internal connections (Fig. 2.4 / 2.7):
+    sensors -> joint state estimator -> joint impedance -> force loop ->
+    motor current.  ``joint_position_port`` carries the joint positions
+    (the absolute encoders); ``velocity`` picks the impedance controller's
+    joint velocity: "sea" (eq. 2.14) or "encoder"."""
+    if velocity not in ("sea", "encoder"):
+        raise ThorInputError(f"velocity must be 'sea' or 'encoder', got "
+                             f"{velocity!r}")
+    est, imp, fc = estimator, impedance, force_controller
     b.Connect(bank.GetOutputPort("load_cell_force"),
               est.GetInputPort("load_cell_force"))
     b.Connect(bank.GetOutputPort("motor_angle"),
               est.GetInputPort("motor_angle"))
-    b.Connect(enc.GetOutputPort("joint_position_measured"),
+    b.Connect(joint_position_port,
               est.GetInputPort("joint_position_measured"))
-    b.Connect(enc.GetOutputPort("joint_position_measured"),
-              imp.GetInputPort("joint_position"))
-    velocity = ("joint_velocity_estimated" if config.velocity_estimate ==
-                "sea" else "joint_velocity_encoder")
-    b.Connect(est.GetOutputPort(velocity), imp.GetInputPort("joint_velocity"))
+    b.Connect(joint_position_port, imp.GetInputPort("joint_position"))
+    v_port = ("joint_velocity_estimated" if velocity == "sea" else
+              "joint_velocity_encoder")
+    b.Connect(est.GetOutputPort(v_port), imp.GetInputPort("joint_velocity"))
     b.Connect(est.GetOutputPort("actuator_velocity_estimated"),
               imp.GetInputPort("actuator_velocity"))
     b.Connect(imp.GetOutputPort("force_desired"),
@@ -170,8 +188,6 @@ def add_sea_leg_chain(builder, *, config: SeaActuation, leg_state_port,
               fc.GetInputPort("force_measured"))
     b.Connect(fc.GetOutputPort("motor_current"),
               bank.GetInputPort("motor_current"))
-    return SeaLegChain(bank=bank, force_controller=fc, impedance=imp,
-                       estimator=est, encoders=enc)
 
 
 def initialize_sea_leg_chain(chain: SeaLegChain, root_context, q_leg,
