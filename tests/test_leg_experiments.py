@@ -38,14 +38,13 @@ def test_mass_error_model_differs_by_ten_percent():
 @pytest.mark.slow
 def test_chirp_tracking_with_feedforward(chirp):
     """Fig. 2.13: low-gain impedance with inverse-dynamics feedforward on a
-    10%-off model tracks the chirp; on the roll axis (the one with
-    appreciable torque) the feedforward is within 20% RMS of the measured
-    load-cell torque."""
+    10%-off model tracks the chirp, and the feedforward carries most of the
+    torque: within 20% RMS of the measured load-cell torque on both axes."""
     figures, _ = chirp
-    assert figures["yaw"]["position_error_rms_rad"] < 0.01
-    assert figures["roll"]["position_error_rms_rad"] < 0.01
-    roll = figures["roll"]
-    assert roll["torque_error_rms_nm"] < 0.2 * roll["torque_measured_rms_nm"]
+    for axis in ("yaw", "roll"):
+        f = figures[axis]
+        assert f["position_error_rms_rad"] < 0.01
+        assert f["torque_error_rms_nm"] < 0.2 * f["torque_measured_rms_nm"]
 
 
 @pytest.mark.slow
