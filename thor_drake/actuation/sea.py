@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from thor_drake import conventions
@@ -481,6 +482,7 @@ def SeaBank_(T):
             self._q_port = self.DeclareVectorInputPort("joint_state", 2 * n)
             deps = {self.xd_ticket(),
                     self.input_port_ticket(self._q_port.get_index())}
+            self._ports = {}
             for name, calc in (
                     ("joint_torque", self._calc_torque),
                     ("actuator_force", self._calc_force),
@@ -488,7 +490,7 @@ def SeaBank_(T):
                     ("motor_angle", self._calc_motor_angle),
                     ("actuator_length", self._calc_length),
                     ("motor_position", self._calc_motor_position)):
-                self.DeclareVectorOutputPort(
+                self._ports[name] = self.DeclareVectorOutputPort(
                     name, BasicVector_[T](n), calc,
                     prerequisites_of_calc=deps)
 
@@ -512,23 +514,23 @@ def SeaBank_(T):
             return self._q_port.Eval(context)[:self._n]
 
         def _lengths(self, context):
-            return _geometry_lengths(self._geometry, np.asarray(
-                self._q(context)))
+            # l(q): evaluated once per tick through the (cached) output port.
+            return np.asarray(self._ports["actuator_length"].Eval(context))
 
         def _spring_force(self, context):
-            x = self._x(context)
-            return self._config.spring_stiffness * (
-                x[:self._n] - self._lengths(context))
+            return np.asarray(self._ports["actuator_force"].Eval(context))
 
         # -- outputs -------------------------------------------------------
         def _calc_torque(self, context, out):
-            f = np.asarray(self._spring_force(context))
+            f = self._spring_force(context)
             tau = _geometry_torques(self._geometry,
                                     np.asarray(self._q(context)), f)
             out.SetFromVector(tau)
 
         def _calc_force(self, context, out):
-            out.SetFromVector(self._spring_force(context))
+            x = self._x(context)
+            out.SetFromVector(self._config.spring_stiffness * (
+                x[:self._n] - self._lengths(context)))
 
         def _calc_load_cell(self, context, out):
             cfg = self._config
@@ -557,7 +559,8 @@ def SeaBank_(T):
             out.SetFromVector(theta)
 
         def _calc_length(self, context, out):
-            out.SetFromVector(self._lengths(context))
+            out.SetFromVector(_geometry_lengths(self._geometry, np.asarray(
+                self._q(context))))
 
         def _calc_motor_position(self, context, out):
             out.SetFromVector(self._x(context)[:self._n])
@@ -781,15 +784,24 @@ def SeaForceController_(T):
             self._fd_port = self.DeclareVectorInputPort("force_desired", n)
             self._fm_port = self.DeclareVectorInputPort("force_measured", n)
             self._gains_port = self.DeclareVectorInputPort("gains", 3 * n)
+            # One evaluation of the loop per tick, shared by the outputs and
+            # the update (a cache entry: recomputed only when the state or
+            # an input changes).
+            self._step_cache = self.DeclareCacheEntry(
+                description="force loop step",
+                value_producer=ValueProducer(
+                    allocate=lambda: AbstractValue.Make(object()),
+                    calc=lambda c, v: v.set_value(self._step(c))),
+                prerequisites_of_calc={self.all_sources_ticket()})
             self.DeclareVectorOutputPort(
                 "motor_current", BasicVector_[T](n),
-                lambda c, o: o.SetFromVector(self._step(c)[0]))
+                lambda c, o: o.SetFromVector(self._step_cache.Eval(c)[0]))
             self.DeclareVectorOutputPort(
                 "current_demanded", BasicVector_[T](n),
-                lambda c, o: o.SetFromVector(self._step(c)[1]))
+                lambda c, o: o.SetFromVector(self._step_cache.Eval(c)[1]))
             self.DeclareVectorOutputPort(
                 "disturbance_estimate", BasicVector_[T](n),
-                lambda c, o: o.SetFromVector(self._step(c)[2]))
+                lambda c, o: o.SetFromVector(self._step_cache.Eval(c)[2]))
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._config, converter=converter)
@@ -875,7 +887,7 @@ def SeaForceController_(T):
             return i_out, i_dem, d_hat, x_next
 
         def _update(self, context, discrete_state):
-            x_next = self._step(context)[3]
+            x_next = self._step_cache.Eval(context)[3]
             discrete_state.get_mutable_vector(self._xd_index).SetFromVector(
                 x_next)
 
