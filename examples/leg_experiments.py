@@ -59,7 +59,7 @@ def run(*, out_dir):
     figures["fig2_15"] = ident
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for ax, mode in zip(axes, ("stiffness", "damping")):
-        r = ident[mode]
+        r = ident["runs"][mode]
         for axis, name in enumerate(r["axes"]):
             k_c = r["stiffness_commanded"][axis]
             b_c = r["damping_commanded"][axis]

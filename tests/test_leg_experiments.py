@@ -53,12 +53,16 @@ def test_impedance_identification_recovers_commanded_gains():
     external torque, the stiffness and damping regressed from the load-cell
     torques match the commanded ones within 10% (friction on)."""
     out = mut.impedance_identification(duration=6.0)
-    for mode, key in (("stiffness", "stiffness"), ("damping", "damping")):
-        cmd = np.array(out[mode][f"{key}_commanded"])
-        ident = np.array(out[mode][f"{key}_identified"])
-        np.testing.assert_allclose(ident, cmd, rtol=0.10)
-    assert out["stiffness"]["stiffness_commanded"][0] == pytest.approx(
-        0.1 * out["stiffness"]["stiffness_commanded"][1])
+    for key in ("stiffness", "damping"):
+        np.testing.assert_allclose(out[f"{key}_identified"],
+                                   out[f"{key}_commanded"], rtol=0.10)
+    runs = out["runs"]
+    # Yaw stiffness one tenth of roll; the damping run has zero stiffness.
+    assert out["stiffness_commanded"][0] == pytest.approx(
+        0.1 * out["stiffness_commanded"][1])
+    assert runs["damping"]["stiffness_commanded"] == [0.0, 0.0]
+    np.testing.assert_allclose(runs["damping"]["stiffness_identified"], 0.0,
+                               atol=1.0)
 
 
 def test_linearized_loop_is_stable_at_the_sec_2_5_gains():

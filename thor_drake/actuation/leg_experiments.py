@@ -150,7 +150,16 @@ def impedance_identification(*, roll_stiffness=400.0, roll_damping=20.0,
             "damping_identified": identified_b,
             "axes": ["l_hip_yaw", "l_hip_roll"],
         }
-    return results
+    # The headline figures: stiffness from the stiffness run, damping from
+    # the zero-stiffness run (Fig. 2.15's two experiments).
+    return {
+        "axes": ["l_hip_yaw", "l_hip_roll"],
+        "stiffness_commanded": results["stiffness"]["stiffness_commanded"],
+        "stiffness_identified": results["stiffness"]["stiffness_identified"],
+        "damping_commanded": results["damping"]["damping_commanded"],
+        "damping_identified": results["damping"]["damping_identified"],
+        "runs": results,
+    }
 
 
 def hip_roll_stability(*, damping=20.0, confirm=True, duration=1.5):
