@@ -18,7 +18,7 @@ All of it is plain numpy (:class:`SetpointFilter`) wrapped by the
 :class:`SetpointConditioner` LeafSystem.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem

@@ -1,7 +1,5 @@
 """Plots of the joint-space experiments (Figs. 2.13-2.15 style)."""
 
-import numpy as np
-
 from thor_drake import conventions as cv
 from thor_drake.io import save_figure_atomic
 
