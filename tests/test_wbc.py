@@ -421,3 +421,64 @@ def test_actuator_force_rows_are_mechanism_forces(cm):
     f2 = act.forces_from_torques(q12, r2.solution.tau[:12])[idx]
     assert np.max(np.abs(f2)) <= 0.7 * peak * (1 + 1e-9)
     assert np.max(np.abs(f2)) >= 0.7 * peak * (1 - 1e-6)
+
+
+@pytest.mark.parametrize("mode, t", [("double", 0.0), ("single", 3.0),
+                                     ("single", 2.0)])
+def test_quadprog_matches_osqp_at_static_state(cm, mode, t):
+    """At the static nominal state, quadprog solves the QP of the stand
+    references in double support, with the left foot lifted (t = 3 s of
+    stand_single: its 16 rho entries pinned to 0 <= rho <= 0) and while
+    it unloads (t = 2 s: rho capped at half).  Double support and lifted:
+    the eq. 3.18 torques equal OSQP's to 1e-6 relative (OSQP's polish
+    reaches the exact optimum).  Unloading, OSQP's polish does not succeed
+    at its 1e-5 tolerance, and the weakly determined internal force split
+    leaves its torques up to ~8 N m off: there the objectives agree to
+    1e-5 relative and the net contact wrench to 0.1 N.  The pinned bounds
+    reach quadprog as equalities, not as two opposite inequalities (which
+    made Goldfarb-Idnani report "constraints are inconsistent")."""
+    x = cm.default_state()
+    q_nom = model.nominal_joint_positions()
+    feet, R = initial_foot_poses(cm, q_nom)
+    beh = StandBehavior(config=StandConfig(mode=mode), foot_poses=feet,
+                        pelvis_R=R, q_reference=q_nom)
+    refs = beh.references(t)
+    out, obj = {}, {}
+    for solver in ("osqp", "quadprog"):
+        core = mut.WbcCore(mut.WholeBodyQp(solver=solver), cm)
+        r = core.tick(x, refs, np.zeros(18), np.zeros(30))
+        assert r.status == mut.STATUS_OK, solver
+        out[solver] = r
+        H, g = core.qp.dense_matrices()[:2]
+        z = np.concatenate([r.solution.qdd, r.solution.rho])
+        obj[solver] = 0.5 * z @ H @ z + g @ z
+    a, b = out["osqp"], out["quadprog"]
+    if t == 2.0:
+        assert obj["osqp"] - obj["quadprog"] <= 1e-5 * abs(obj["quadprog"])
+        np.testing.assert_allclose(a.f.sum(axis=0), b.f.sum(axis=0),
+                                   atol=0.1)
+    else:
+        assert np.linalg.norm(a.tau - b.tau) <= 1e-6 * np.linalg.norm(
+            b.tau)
+    lb, ub = core.qp.dense_matrices()[7:9]
+    pinned = int(np.sum(lb == ub))
+    assert pinned == (16 if t == 3.0 else 0)
+    # quadprog's equality count: 6 centroidal rows + the pinned bounds.
+    assert core.qp.dense._meq == 6 + pinned
+
+
+def test_quadprog_runs_stand_single_without_failures():
+    """3 s of stand_single (DCM shift, unload, lift: before the push) with
+    quadprog as the running solver: no QP failure, not fallen (~4 s)."""
+    from pathlib import Path
+
+    from thor_drake.run import run
+    from thor_drake.scenario import load_scenario
+
+    path = Path(__file__).resolve().parent.parent / "diagrams"
+    s = load_scenario(path / "stand_single.yaml",
+                      overrides=["controller.solver=quadprog"])
+    m = run(scenario=s, duration=3.0).metrics
+    assert m["qp_ticks"] >= 450
+    assert m["qp_failures"] == 0
+    assert not m["fell"]

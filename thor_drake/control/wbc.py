@@ -61,6 +61,7 @@ from typing import Optional
 import numpy as np
 
 from thor_drake import conventions as cv
+from thor_drake.control import tasks
 from thor_drake.control.setpoints import SetpointConfig
 from thor_drake.control.stand import StandConfig
 from thor_drake.errors import ThorInputError
@@ -197,7 +198,9 @@ class WholeBodyQp:
             "quadprog" (dense solvers fed from the program's own matrices;
             optional packages, see ``pip install .[bench]``).
         solver_tolerance: absolute/relative tolerance of OSQP, Clarabel
-            and proxsuite.
+            and proxsuite.  (1e-6 lets OSQP's polish find the exact optimum
+            also while a foot unloads, but there it needs ~6x the
+            iterations: stand_single solve p99 1.7 -> 7.7 ms.)
         solver_max_iter: iteration cap (OSQP/Clarabel).
         friction_coefficient: mu of the friction pyramid (eq. 3.11); 0.6,
             below the cement's 0.8, for margin.
@@ -335,6 +338,11 @@ def skew_stack(r) -> np.ndarray:
     return S.reshape(3 * n, 3)
 
 
+def _clip(x, limit):
+    """np.clip(x, -limit, limit) (same values; cheaper on 3-vectors)."""
+    return np.minimum(np.maximum(x, -limit), limit)
+
+
 def skew(r) -> np.ndarray:
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]],
                      [-r[1], r[0], 0.0]])
@@ -400,6 +408,7 @@ class ControllerModel:
         self.effort = self.joint_map.effort.copy()
         self.lower = self.joint_map.lower.copy()
         self.upper = self.joint_map.upper.copy()
+        self._setup_fast_path()
 
     def default_state(self, q_joints=None) -> np.ndarray:
         """Standing state (soles at z = 0) in the controller model's x."""
@@ -409,12 +418,36 @@ class ControllerModel:
         model.set_standing_state(self.plant, ctx, q_joints)
         return self.plant.GetPositionsAndVelocities(ctx).copy()
 
-    def terms(self, x: np.ndarray) -> DynamicsTerms:
+    def _setup_fast_path(self):
+        """Constants of :meth:`terms`: the Jacobian arguments, and the
+        offset points of both soles (4 QP corners + the sole-frame origin,
+        in the sole body frame) stacked as (5, 3) for one batched
+        rigid-offset transfer per tick."""
         from pydrake.multibody.tree import JacobianWrtVariable
 
+        self._kV = JacobianWrtVariable.kV
+        self._W = self.plant.world_frame()
+        self._zero3 = np.zeros(3)
+        self._X = np.eye(6)
+        self._corners_key = None
+
+    def _offsets(self):
+        # ``corners`` is a public attribute (WbcCore and tests set it), so
+        # the stacked offsets are rebuilt whenever it changes.
+        c = self.corners
+        key = (id(c), c.tobytes())
+        if key != self._corners_key:
+            self._pts = np.ascontiguousarray(np.vstack(
+                [np.asarray(c, float).T, SOLE_FRAME_OFFSET]).T)   # (3, 5)
+            self._corners_key = key
+        return self._pts
+
+    def terms(self, x: np.ndarray) -> DynamicsTerms:
+        """Dynamics terms at ``x`` (one SetPositionsAndVelocities; per sole
+        one spatial Jacobian, one bias acceleration and one pose; the
+        corners and the sole-frame origin are rigid offsets from them)."""
         p, ctx = self.plant, self.context
-        kV = JacobianWrtVariable.kV
-        W = p.world_frame()
+        kV, W, zero3 = self._kV, self._W, self._zero3
         p.SetPositionsAndVelocities(ctx, x)
         v = x[self.nq:]
         M = p.CalcMassMatrix(ctx)
@@ -424,53 +457,67 @@ class ControllerModel:
         com_dot = p.CalcCenterOfMassTranslationalVelocityInWorld(ctx)
         X_WP = self.pelvis.EvalPoseInWorld(ctx)
         r = com - X_WP.translation()
-        X = np.eye(6)
-        X[0:3, 3:6] = -skew(r)
+        # X = [[I, -[r]x], [0, I]], written in place.
+        X = self._X
+        X[0, 4], X[0, 5] = r[2], -r[1]
+        X[1, 3], X[1, 5] = -r[2], r[0]
+        X[2, 3], X[2, 4] = r[1], -r[0]
         A = X @ M[0:6, :]
         Adot_v = X @ Cv[0:6]
         nv = self.nv
-        Jc = np.empty((24, nv))
-        Jcd = np.empty(24)
-        pc = np.empty((8, 3))
-        J_foot, Jd_foot, X_foot, V_foot = [], [], [], []
-        zero3 = np.zeros(3)
+        pts = self._offsets()
+        # One spatial Jacobian and bias per sole body (at its origin Bo,
+        # world frame); the corners and the sole-frame origin are rigid
+        # offsets r (world axes) from Bo:
+        #   J_r = J_v - [r]x J_w,  bias_r = a_v - [r]x a_w + w x (w x r).
+        J6 = np.empty((2, 6, nv))
+        a6 = np.empty((2, 6))
+        Rs = np.empty((2, 3, 3))
+        ps = np.empty((2, 3))
         for k in range(2):
-            # One spatial Jacobian and bias per sole body (at its origin
-            # Bo, world frame); the corners and the sole-frame origin are
-            # rigid offsets r (world axes) from Bo:
-            #   J_r = J_v - [r]x J_w,  bias_r = a_v - [r]x a_w + w x (w x r).
             fb = self.sole_body[k]
-            J6 = p.CalcJacobianSpatialVelocity(ctx, kV, fb, zero3, W, W)
+            J6[k] = p.CalcJacobianSpatialVelocity(ctx, kV, fb, zero3, W, W)
             a = p.CalcBiasSpatialAcceleration(ctx, kV, fb, zero3, W, W)
-            aw, av = a.rotational(), a.translational()
+            a6[k, 0:3] = a.rotational()
+            a6[k, 3:6] = a.translational()
             X_WS = fb.CalcPoseInWorld(ctx)
-            R = X_WS.rotation().matrix()
-            w = J6[0:3] @ v
-            vo = J6[3:6] @ v
-            r = (R @ self.corners).T                     # (4, 3)
-            Jw = J6[0:3]
-            S = skew_stack(r)                            # (12, 3)
-            Wx = skew(w)
-            rows = slice(12 * k, 12 * k + 12)
-            Jc[rows] = -(S @ Jw)
-            Jc[rows].reshape(4, 3, nv)[:] += J6[3:6]
-            Jcd[rows] = ((av - (S @ aw).reshape(4, 3))
-                         + r @ (Wx @ Wx).T).reshape(-1)
-            pc[4 * k:4 * k + 4] = r + X_WS.translation()
-            rf = R @ SOLE_FRAME_OFFSET
-            Jf = J6.copy()
-            Jf[3:6] = J6[3:6] - skew(rf) @ Jw
-            J_foot.append(Jf)
-            Jd_foot.append(np.concatenate([
-                aw, av - skew(rf) @ aw + Wx @ (Wx @ rf)]))
-            X_foot.append((R, X_WS.translation() + rf))
-            V_foot.append(np.concatenate([w, vo + Wx @ rf]))
+            Rs[k] = X_WS.rotation().matrix()
+            ps[k] = X_WS.translation()
+        V6 = J6 @ v                                       # (2, 6) [w; v]
+        rr = np.swapaxes(Rs @ pts, 1, 2)                  # (2, 5, 3)
+        S = skew_stack(rr.reshape(10, 3)).reshape(2, 5, 3, 3)
+        Jw = J6[:, None, 0:3]                             # (2, 1, 3, nv)
+        Jr = J6[:, None, 3:6] - S @ Jw                    # (2, 5, 3, nv)
+        w = V6[:, 0:3]
+        Wx = skew_stack(w).reshape(2, 3, 3)
+        WW = Wx @ Wx
+        br = (a6[:, None, 3:6] - (S @ a6[:, None, 0:3, None])[..., 0]
+              + rr @ np.swapaxes(WW, 1, 2))               # (2, 5, 3)
+        Jc = Jr[:, 0:4].reshape(24, nv)
+        Jcd = br[:, 0:4].reshape(24)
+        pc = (rr[:, 0:4] + ps[:, None, :]).reshape(8, 3)
+        # Sole-frame origin (offset rf): Jacobian, bias, pose, velocity
+        # [w; v_o + w x rf], as rows of (2, ...) arrays.
+        rf = rr[:, 4]
+        Jf = np.empty((2, 6, nv))
+        Jf[:, 0:3] = J6[:, 0:3]
+        Jf[:, 3:6] = Jr[:, 4]
+        Jdf = np.empty((2, 6))
+        Jdf[:, 0:3] = a6[:, 0:3]
+        Jdf[:, 3:6] = br[:, 4]
+        Vf = np.empty((2, 6))
+        Vf[:, 0:3] = w
+        Vf[:, 3:6] = V6[:, 3:6] + (Wx @ rf[:, :, None])[:, :, 0]
+        pf = ps + rf
+        J_foot, Jd_foot, V_foot = [Jf[0], Jf[1]], [Jdf[0], Jdf[1]], \
+            [Vf[0], Vf[1]]
+        X_foot = [(Rs[0], pf[0]), (Rs[1], pf[1])]
         return DynamicsTerms(
             M=M, C=C, A=A, Adot_v=Adot_v, h=A @ v, com=com, com_dot=com_dot,
             Jc=Jc, Jcdot_v=Jcd, p_corners=pc, J_foot=J_foot,
-            Jdot_v_foot=Jd_foot,            X_foot=X_foot, V_foot=V_foot,
-            R_pelvis=X_WP.rotation().matrix(), q=x[self.qi].copy(), v=v,
-            qj=v[self.vi].copy())
+            Jdot_v_foot=Jd_foot, X_foot=X_foot, V_foot=V_foot,
+            R_pelvis=X_WP.rotation().matrix(), q=x[self.qi], v=v,
+            qj=v[self.vi])
 
 
 # ---------------------------------------------------------------------------
@@ -533,6 +580,7 @@ class WbcProblem:
             np.full(nv, 2.0 * W.qdd_regularization),
             np.full(nx - nv, 2.0 * W.rho_regularization)]))
         self._setup_solver()
+        self._setup_buffers()
         self.terms = None
         self.leg_actuation = None
         try:
@@ -555,16 +603,27 @@ class WbcProblem:
         from pydrake.solvers import (ClarabelSolver, OsqpSolver,
                                      SolverOptions)
 
+        from pydrake.solvers import SolutionResult
+
         cfg = self.cfg
         self.options = SolverOptions()
         self.dense = None
+        self._ok_status = str(SolutionResult.kSolutionFound)
         if cfg.solver == "osqp":
             self.solver = OsqpSolver()
             sid = self.solver.solver_id()
+            # scaling 0: OSQP's Ruiz equilibration of this problem (mass
+            # matrix rows next to 1e4-weighted contact rows) slows ADMM
+            # (125 iterations median vs 25 on `bench wbc`) and leaves the
+            # polish step unsuccessful, so the answer was the unpolished
+            # ADMM iterate (leg torques ~0.5 N m off the exact optimum).
+            # Unscaled, the polish succeeds: same optimum as quadprog to
+            # 1e-11 N m, solve 0.81 -> 0.35 ms (docs/wbc.md, "Solvers").
             for k, v in (("eps_abs", cfg.solver_tolerance),
                          ("eps_rel", cfg.solver_tolerance),
                          ("max_iter", int(cfg.solver_max_iter)),
-                         ("polishing", 1)):
+                         ("polishing", 1),
+                         ("scaling", 0)):
                 self.options.SetOption(sid, k, v)
         elif cfg.solver == "clarabel":
             self.solver = ClarabelSolver()
@@ -585,22 +644,56 @@ class WbcProblem:
                     f"controller.solver {cfg.solver!r} needs the optional "
                     f"package {cfg.solver} (pip install .[bench])") from None
 
+    def _setup_buffers(self):
+        """Coefficient buffers written in place every tick (Drake copies
+        them in UpdateCoefficients / set_bounds), the constant parts set
+        once, and the index arrays of the parallel-pair rows."""
+        cm, nv, nx = self.cm, self.nv, self.nx
+        n = cv.NUM_CONTROLLED
+        self._Q = self._Q0.copy()
+        self._q0_diag = np.diag(self._Q0)[:nv].copy()
+        self._diag_nv = (np.arange(nv), np.arange(nv))
+        self._b = np.zeros(nx)
+        self._Aeq = np.zeros((6, nx))
+        self._Aeq[3:6, nv:] = -self._beta_tiled
+        self._w_g = np.array([0, 0, 0, 0, 0, -cm.mass * GRAVITY])
+        # r x beta_j is linear in r: skew(r) @ beta = sum_k r_k E_k beta.
+        E = np.zeros((3, 3, 3))
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = 1.0
+            E[k] = skew(e)
+        self._E_beta = (E @ self.beta).reshape(3, 3 * BASIS)
+        self._lb = np.full(nx, -np.inf)
+        self._ub = np.full(nx, np.inf)
+        self._lb[nv:] = 0.0
+        self._pa = np.array([a for a, _ in self.pairs], int)
+        self._pb = np.array([b for _, b in self.pairs], int)
+        self._rows_a = n + 2 * np.arange(len(self.pairs))
+        self._rows_b = self._rows_a + 1
+
     # -- matrices ----------------------------------------------------------
     def contact_wrench_map(self, terms: DynamicsTerms) -> np.ndarray:
         """G (6 x 32): sum_c W_c beta_c rho_c about the CoM, [k; l]."""
-        r = terms.p_corners - terms.com                  # (8, 3)
-        # Column (c, j): [r_c x beta_j; beta_j].
-        top = (skew_stack(r) @ self.beta).reshape(NUM_CONTACTS, 3, BASIS)
         G = np.empty((6, NUM_CONTACTS * BASIS))
-        G[0:3] = top.transpose(1, 0, 2).reshape(3, -1)
+        G[0:3] = self._wrench_top(terms)
         G[3:6] = self._beta_tiled
         return G
+
+    def _wrench_top(self, terms: DynamicsTerms) -> np.ndarray:
+        """(3, 32): column (c, j) = r_c x beta_j, r_c = p_c - p_com."""
+        r = terms.p_corners - terms.com                  # (8, 3)
+        top = (r @ self._E_beta).reshape(NUM_CONTACTS, 3, BASIS)
+        return top.transpose(1, 0, 2).reshape(3, -1)
 
     def torque_map(self, terms: DynamicsTerms):
         """(T_q, T_rho, t0): tau = T_q qdd + T_rho rho + t0 (eq. 3.18)."""
         vi = self.cm.vi
-        JcT_beta = terms.Jc.T @ self.Beta          # (36, 32)
-        return terms.M[vi, :], -JcT_beta[vi, :], terms.C[vi]
+        # (J_c^T Beta)[vi] with Beta = blockdiag(beta): per contact
+        # beta^T J_c,rows (4 x 30), without the zero blocks.
+        Jv = terms.Jc[:, vi].reshape(NUM_CONTACTS, 3, len(vi))
+        JcT_beta = (self.beta.T @ Jv).reshape(NUM_CONTACTS * BASIS, -1).T
+        return terms.M[vi, :], -JcT_beta, terms.C[vi]
 
     def update(self, terms: DynamicsTerms, task_rows, contact_upper):
         """Writes every coefficient for this tick (no new program).
@@ -613,22 +706,23 @@ class WbcProblem:
         """
         cfg, cm, nv = self.cfg, self.cm, self.nv
         self.terms = terms
-        w_rr = cfg.weights
         J = np.concatenate([t[0] for t in task_rows], axis=0)
         r = np.concatenate([t[1] for t in task_rows])
         w = np.concatenate([t[2] for t in task_rows])
-        nx = self.nx
-        Q = self._Q0.copy()
         JW = J.T * w
-        Q[:nv, :nv] += 2.0 * (JW @ J)
-        b = np.zeros(nx)
+        # Q = Q0 + 2 J^T W J (Q0 diagonal; its rho block is constant).
+        Q = self._Q
+        Qv = Q[:nv, :nv]
+        np.multiply(JW @ J, 2.0, out=Qv)
+        Qv[self._diag_nv] += self._q0_diag
+        b = self._b
         b[:nv] = -2.0 * (JW @ r)
         self.cost.evaluator().UpdateCoefficients(Q, b, 0.0, True)
         # (eq. 3.13): A qdd - G rho = w_g - Adot v.
-        G = self.contact_wrench_map(terms)
-        Aeq = np.hstack([terms.A, -G])
-        w_g = np.array([0, 0, 0, 0, 0, -cm.mass * GRAVITY])
-        self.eq.evaluator().UpdateCoefficients(Aeq, w_g - terms.Adot_v)
+        Aeq = self._Aeq
+        Aeq[:, :nv] = terms.A
+        Aeq[0:3, nv:] = -self._wrench_top(terms)
+        self.eq.evaluator().UpdateCoefficients(Aeq, self._w_g - terms.Adot_v)
         # (eq. 3.15) via (eq. 3.18), and |J_l^-T tau| <= f_max.
         Tq, Tr, t0 = self.torque_map(terms)
         self._tmap = (Tq, Tr, t0)
@@ -641,40 +735,43 @@ class WbcProblem:
         lo[:n] = -lim - t0
         hi[:n] = lim - t0
         if self.pairs:
-            Jinv_T = self._pair_inverse_transposes(terms.q)
+            # Row pair i = J_l^-T (2x2, explicit inverse) times the pair's
+            # torque rows: [[c11, c12], [c21, c22]] @ [L_a; L_b].
+            c11, c12, c21, c22 = self._pair_inverse_transposes(terms.q)
+            pa, pb = self._pa, self._pb
+            La, Lb = L[pa], L[pb]
+            ra, rb = self._rows_a, self._rows_b
+            L[ra] = c11[:, None] * La + c12[:, None] * Lb
+            L[rb] = c21[:, None] * La + c22[:, None] * Lb
             fmax = cfg.actuator_force_limit_n
-            for i, ((a, bb), Jit) in enumerate(zip(self.pairs, Jinv_T)):
-                rr = slice(n + 2 * i, n + 2 * i + 2)
-                L[rr] = Jit @ L[[a, bb]]
-                f0 = Jit @ t0[[a, bb]]
-                lo[rr] = -fmax - f0
-                hi[rr] = fmax - f0
+            ta, tb = t0[pa], t0[pb]
+            fa = c11 * ta + c12 * tb
+            fb = c21 * ta + c22 * tb
+            lo[ra], hi[ra] = -fmax - fa, fmax - fa
+            lo[rb], hi[rb] = -fmax - fb, fmax - fb
         self.lin.evaluator().UpdateCoefficients(L, lo, hi)
         # (eq. 3.14) joint range, (eq. 3.16) rho >= 0.
         T = cfg.joint_range_horizon_s
-        qdd_lo = (cm.lower - terms.q - T * terms.qj) * 2.0 / T ** 2
-        qdd_hi = (cm.upper - terms.q - T * terms.qj) * 2.0 / T ** 2
-        lb = np.full(nx, -np.inf)
-        ub = np.full(nx, np.inf)
-        lb[cm.vi] = qdd_lo
-        ub[cm.vi] = qdd_hi
-        lb[nv:] = 0.0
+        lb, ub = self._lb, self._ub
+        lb[cm.vi] = (cm.lower - terms.q - T * terms.qj) * 2.0 / T ** 2
+        ub[cm.vi] = (cm.upper - terms.q - T * terms.qj) * 2.0 / T ** 2
         ub[nv:] = np.repeat(np.asarray(contact_upper, float), BASIS)
         self.box.evaluator().set_bounds(lb, ub)
 
     def _pair_inverse_transposes(self, q_ports):
-        """J_l^-T (2x2) per parallel pair at the current joint angles
-        (explicit 2x2 inverses)."""
+        """Entries (c11, c12, c21, c22), each (pairs,), of J_l^-T per
+        parallel pair at the current joint angles (explicit 2x2 inverses
+        of the pair blocks of the leg-actuation Jacobian)."""
+        k = len(self.pairs)
         if self.leg_actuation is None:
-            return [np.zeros((2, 2)) for _ in self.pairs]
+            z = np.zeros(k)
+            return z, z, z, z
         J = self.leg_actuation.jacobian(np.asarray(q_ports[:12], float))
-        out = []
-        for a, b in self.pairs:
-            j11, j12, j21, j22 = J[a, a], J[a, b], J[b, a], J[b, b]
-            det = j11 * j22 - j12 * j21
-            # inv(J)^T = [[j22, -j21], [-j12, j11]] / det
-            out.append(np.array([[j22, -j21], [-j12, j11]]) / det)
-        return out
+        pa, pb = self._pa, self._pb
+        j11, j12, j21, j22 = J[pa, pa], J[pa, pb], J[pb, pa], J[pb, pb]
+        det = j11 * j22 - j12 * j21
+        # inv(J)^T = [[j22, -j21], [-j12, j11]] / det
+        return j22 / det, -j21 / det, -j12 / det, j11 / det
 
     # -- dense matrices from the program itself ------------------------------
     def dense_matrices(self):
@@ -695,8 +792,11 @@ class WbcProblem:
         if cfg.solver in ("osqp", "clarabel"):
             result = self.solver.Solve(self.prog, self.last_x, self.options)
             ok = result.is_success()
-            x = result.GetSolution(self.x) if ok else None
-            status = str(result.get_solution_result())
+            # self.x is every decision variable of the program, in order,
+            # so the raw solution vector is GetSolution(self.x).
+            x = result.get_x_val() if ok else None
+            status = (self._ok_status if ok
+                      else str(result.get_solution_result()))
         elif cfg.solver == "proxsuite":
             ok, x, status = self._solve_proxsuite()
         else:
@@ -706,7 +806,7 @@ class WbcProblem:
 
     def _solution(self, ok, x, dt, status):
         nv = self.nv
-        if not ok or x is None or not np.all(np.isfinite(x)):
+        if not ok or x is None or not np.isfinite(x).all():
             nan = np.full(self.nx, np.nan)
             return WbcSolution(False, nan[:nv], nan[nv:],
                                np.full((NUM_CONTACTS, 3), np.nan),
@@ -745,48 +845,68 @@ class WbcProblem:
 
 class DenseQuadprog:
     """Goldfarb-Idnani (the ``quadprog`` package, the QuadProg++ algorithm
-    of Sec. 3.4.5) on the program's matrices.  quadprog wants
-    ``C^T x >= b`` with the equalities first; the constraint matrix is kept
-    in a buffer whose identity (bound) rows are written once per sparsity
-    pattern of finite bounds."""
+    of Sec. 3.4.5) on the program's matrices.
+
+    quadprog minimises 0.5 x'Hx - a'x subject to C'x >= b with the first
+    ``meq`` columns equalities.  Two-sided rows l <= Cx <= u are split into
+    Cx >= l and -Cx >= -u, except pinned rows (l == u, e.g. the rho bounds
+    of a lifted foot, 0 <= rho <= 0): those become equalities.  Split, a
+    pinned row gives two opposite, linearly dependent constraints;
+    Goldfarb-Idnani's active-set step needs the active constraints
+    linearly independent, and with them quadprog reported "constraints
+    are inconsistent" on 75 of the 120 lifted-foot ticks of stand_single's
+    first 3 s, although the QP is feasible.  The
+    constraint matrix lives in a buffer whose identity (bound) columns
+    are rewritten only when the pattern of finite and pinned bounds
+    changes."""
 
     def __init__(self):
         self._key = None
 
+    def _layout(self, n, Aeq, l, u, lb, ub):
+        el, eb = l == u, lb == ub          # pinned rows -> equalities
+        fl, fu = np.isfinite(l) & ~el, np.isfinite(u) & ~el
+        bl, bu = np.isfinite(lb) & ~eb, np.isfinite(ub) & ~eb
+        key = (n, Aeq.shape[0], el.tobytes(), eb.tobytes(), fl.tobytes(),
+               fu.tobytes(), bl.tobytes(), bu.tobytes())
+        if key == self._key:
+            return
+        I = np.eye(n)
+        meq = Aeq.shape[0] + int(el.sum()) + int(eb.sum())
+        # Column blocks: [Aeq | C pinned | I pinned | C l | -C u | I lb |
+        # -I ub]; the first meq are equalities.
+        counts = [Aeq.shape[0], el.sum(), eb.sum(), fl.sum(), fu.sum(),
+                  bl.sum(), bu.sum()]
+        edges = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+        self._blk = [slice(edges[i], edges[i + 1]) for i in range(7)]
+        self._Ct = np.zeros((n, edges[-1]), order="F")
+        self._b = np.zeros(edges[-1])
+        self._Ct[:, self._blk[2]] = I[eb].T
+        self._Ct[:, self._blk[5]] = I[bl].T
+        self._Ct[:, self._blk[6]] = -I[bu].T
+        self._masks = (el, eb, fl, fu, bl, bu)
+        self._meq = meq
+        self._key = key
+
     def solve(self, H, g, Aeq, beq, C, l, u, lb, ub):
         import quadprog
 
-        n = H.shape[0]
-        fl, fu = np.isfinite(l), np.isfinite(u)
-        bl, bu = np.isfinite(lb), np.isfinite(ub)
-        key = (n, Aeq.shape[0], fl.tobytes(), fu.tobytes(), bl.tobytes(),
-               bu.tobytes())
-        meq = Aeq.shape[0]
-        if key != self._key:
-            I = np.eye(n)
-            rows = meq + fl.sum() + fu.sum() + bl.sum() + bu.sum()
-            self._Ct = np.zeros((n, rows), order="F")
-            self._b = np.zeros(rows)
-            k = meq + fl.sum() + fu.sum()
-            self._Ct[:, k:k + bl.sum()] = I[bl].T
-            self._Ct[:, k + bl.sum():] = -I[bu].T
-            self._key = key
-            self._n_l = fl.sum()
-            self._n_u = fu.sum()
-        Ct, bv = self._Ct, self._b
-        Ct[:, :meq] = Aeq.T
-        k1 = meq + self._n_l
-        Ct[:, meq:k1] = C[fl].T
-        Ct[:, k1:k1 + self._n_u] = -C[fu].T
-        bv[:meq] = beq
-        bv[meq:k1] = l[fl]
-        bv[k1:k1 + self._n_u] = -u[fu]
-        k2 = k1 + self._n_u
-        nb = bl.sum()
-        bv[k2:k2 + nb] = lb[bl]
-        bv[k2 + nb:] = -ub[bu]
+        self._layout(H.shape[0], Aeq, l, u, lb, ub)
+        el, eb, fl, fu, bl, bu = self._masks
+        blk, Ct, bv = self._blk, self._Ct, self._b
+        Ct[:, blk[0]] = Aeq.T
+        Ct[:, blk[1]] = C[el].T
+        Ct[:, blk[3]] = C[fl].T
+        Ct[:, blk[4]] = -C[fu].T
+        bv[blk[0]] = beq
+        bv[blk[1]] = l[el]
+        bv[blk[2]] = lb[eb]
+        bv[blk[3]] = l[fl]
+        bv[blk[4]] = -u[fu]
+        bv[blk[5]] = lb[bl]
+        bv[blk[6]] = -ub[bu]
         try:
-            x = quadprog.solve_qp(H, -g, Ct, bv, meq)[0]
+            x = quadprog.solve_qp(H, -g, Ct, bv, self._meq)[0]
         except ValueError as e:
             return False, None, str(e)
         return True, x, "solved"
@@ -908,18 +1028,44 @@ class WbcCore:
         self._J_pelvis = np.zeros((3, self.cm.nv))
         self._J_pelvis[:, 0:3] = np.eye(3)
         self._w_pelvis = np.full(3, cfg.weights.pelvis_angular)
+        self._setup_fast_path()
+
+    def _setup_fast_path(self):
+        """Per-tick constants: gain and weight vectors as arrays, and the
+        contact-row selection per support pattern (contiguous slices of
+        the corner Jacobian, so the rows are views)."""
+        from thor_drake.planning.dcm import (momentum_rate_desired,
+                                             vrp_command)
+
+        cfg = self.cfg
+        g, W = cfg.gains, cfg.weights
+        self._vrp_command = vrp_command
+        self._momentum_rate_desired = momentum_rate_desired
+        self._dcm_kp = np.asarray(cfg.dcm_kp, float)
+        self._dcm_ki = np.asarray(cfg.dcm_ki, float)
+        self._w_momentum = np.array([W.angular_momentum] * 3
+                                    + [W.linear_momentum] * 3)
+        self._pel_gains = [np.asarray(v, float) for v in (
+            g.pelvis_kp_angular, g.pelvis_kd_angular, g.pelvis_ki_angular)]
+        self._swing_gains = [np.asarray(v, float) for v in (
+            g.swing_foot_kp_linear, g.swing_foot_kd_linear,
+            g.swing_foot_ki_linear, g.swing_foot_kp_angular,
+            g.swing_foot_kd_angular, g.swing_foot_ki_angular)]
+        self._w_swing = np.array([W.swing_foot_angular] * 3
+                                 + [W.swing_foot_linear] * 3)
+        self._zero3 = np.zeros(3)
+        self._contact_sel = {
+            (True, True): (slice(0, 24), np.full(24, W.contact_points)),
+            (True, False): (slice(0, 12), np.full(12, W.contact_points)),
+            (False, True): (slice(12, 24), np.full(12, W.contact_points)),
+            (False, False): (None, None)}
 
     def task_rows(self, terms: DynamicsTerms, refs, integrals):
         """Builds the eq. 3.17 rows; returns (rows, new integrals, dcm
         log, hdot_d)."""
-        from thor_drake.control import tasks
-        from thor_drake.planning.dcm import (momentum_rate_desired,
-                                             vrp_command)
-
         cfg, cm, dt = self.cfg, self.cm, self.dt
-        g, W = cfg.gains, cfg.weights
         I = np.array(integrals, float)
-        lim = g.integral_limit
+        lim = cfg.gains.integral_limit
         # Momentum: DCM tracking (eqs. 3.19-3.20).
         # The pure eq. 3.19/3.20 functions of planning.dcm, called inline.
         # planning.dcm_systems.DcmTracker holds its outputs in discrete
@@ -929,34 +1075,38 @@ class WbcCore:
         # feedthrough stage (or when the WBC moves to a two-phase tick).
         om, omd = float(refs.omega), float(refs.omega_dot)
         dcm = terms.com + terms.com_dot / om
-        dlim = cfg.dcm_integral_limit
-        I[0:3] = np.clip(I[0:3] + dt * (refs.dcm - dcm), -dlim, dlim)
-        vrp = vrp_command(dcm, refs.dcm, refs.dcm_dot, I[0:3], om, omd,
-                          np.asarray(cfg.dcm_kp), np.asarray(cfg.dcm_ki))
-        hdot_d = momentum_rate_desired(terms.com, vrp, om, omd, cm.mass,
-                                       terms.h[0:3],
-                                       cfg.angular_momentum_damping)
-        rows = [momentum_task_rows(terms, hdot_d, W)]
+        I[0:3] = _clip(I[0:3] + dt * (refs.dcm - dcm),
+                       cfg.dcm_integral_limit)
+        vrp = self._vrp_command(dcm, refs.dcm, refs.dcm_dot, I[0:3], om,
+                                omd, self._dcm_kp, self._dcm_ki)
+        hdot_d = self._momentum_rate_desired(terms.com, vrp, om, omd,
+                                             cm.mass, terms.h[0:3],
+                                             cfg.angular_momentum_damping)
+        rows = [(terms.A, hdot_d - terms.Adot_v, self._w_momentum)]
         # Joints (eq. 3.21): arms, waist, head.
         qdd_d = tasks.joint_pd(refs.q, refs.qd, refs.qdd, terms.q, terms.qj,
                                self.kp_j, self.kd_j)
         rows.append((self._J_joint, qdd_d[self._joint_keep],
                      self._w_joint))
         # Pelvis orientation (eq. 3.22, angular only; Sec. 3.7 integral).
+        # tasks.orientation_pd(R_r, ...) is cartesian_pd of the rotation
+        # error about zero; the error is computed once for both uses.
         e = tasks.rotation_error(refs.pelvis_R, terms.R_pelvis)
-        I[3:6] = np.clip(I[3:6] + dt * e, -lim, lim)
-        wd = tasks.orientation_pd(refs.pelvis_R, refs.pelvis_w,
-                                  refs.pelvis_wd, terms.R_pelvis,
-                                  terms.v[0:3], g.pelvis_kp_angular,
-                                  g.pelvis_kd_angular, I[3:6],
-                                  g.pelvis_ki_angular)
+        I[3:6] = _clip(I[3:6] + dt * e, lim)
+        kp, kd, ki = self._pel_gains
+        wd = tasks.cartesian_pd(e, refs.pelvis_w, refs.pelvis_wd,
+                                self._zero3, terms.v[0:3], kp, kd, I[3:6],
+                                ki)
         rows.append((self._J_pelvis, wd, self._w_pelvis))
         # Feet: contact corners (active) or swing-foot task.
-        active = np.asarray(refs.support) > 0.0
-        c_rows = contact_task_rows(terms, np.repeat(active, 4),
-                                   W.contact_points)
-        if c_rows is not None:
-            rows.append(c_rows)
+        sup = refs.support
+        active = (bool(sup[0] > 0.0), bool(sup[1] > 0.0))
+        sel, w_c = self._contact_sel[active]
+        if sel is not None:
+            # Contact-point accelerations = 0 (Table 3.1: K = B = 0):
+            # r = 0 - Jdot v (contact_task_rows).
+            rows.append((terms.Jc[sel], -terms.Jcdot_v[sel], w_c))
+        kpl, kdl, kil, kpa, kda, kia = self._swing_gains
         for k in range(2):
             s = slice(6 + 6 * k, 12 + 6 * k)
             if active[k]:
@@ -966,19 +1116,16 @@ class WbcCore:
             V = terms.V_foot[k]
             ep = refs.foot_p[k] - p
             er = tasks.rotation_error(refs.foot_R[k], R)
-            I[s] = np.clip(I[s] + dt * np.concatenate([er, ep]), -lim, lim)
+            I[s] = _clip(I[s] + dt * np.concatenate([er, ep]), lim)
             a_lin = tasks.cartesian_pd(
                 refs.foot_p[k], refs.foot_v[k], refs.foot_a[k], p, V[3:6],
-                g.swing_foot_kp_linear, g.swing_foot_kd_linear,
-                I[s][3:6], g.swing_foot_ki_linear)
-            a_ang = tasks.orientation_pd(
-                refs.foot_R[k], refs.foot_w[k], refs.foot_wd[k], R, V[0:3],
-                g.swing_foot_kp_angular, g.swing_foot_kd_angular,
-                I[s][0:3], g.swing_foot_ki_angular)
+                kpl, kdl, I[s][3:6], kil)
+            a_ang = tasks.cartesian_pd(
+                er, refs.foot_w[k], refs.foot_wd[k], self._zero3, V[0:3],
+                kpa, kda, I[s][0:3], kia)
             b = np.concatenate([a_ang, a_lin])
-            w = np.array([W.swing_foot_angular] * 3
-                         + [W.swing_foot_linear] * 3)
-            rows.append((terms.J_foot[k], b - terms.Jdot_v_foot[k], w))
+            rows.append((terms.J_foot[k], b - terms.Jdot_v_foot[k],
+                         self._w_swing))
         log = np.concatenate([refs.dcm, dcm, vrp])
         return rows, I, log, hdot_d
 
