@@ -14,8 +14,11 @@ bench wbc
     DOF): dynamics terms + QP coefficient update + solve, median and p99 ms.
     In the same run the identical QPs (read back from the program) are
     solved with the ``quadprog`` package -- Goldfarb-Idnani, the QuadProg++
-    algorithm of Sec. 3.4.5 -- and the ratio is reported.  Dissertation:
+    algorithm of Sec. 3.4.5 -- and the ratio is reported; OSQP and
+    Clarabel also report their median iteration count.  Dissertation:
     800 Hz (1.25 ms) on a quad-core i7; goal 2 kHz (0.5 ms).
+    ``faster_than_800hz`` asks the p99 tick, not the median, to beat
+    1.25 ms.
 """
 
 import json
@@ -227,6 +230,7 @@ def run_bench_wbc(*, solver="osqp", ticks=300, seed=0) -> dict:
     tau = np.zeros(30)
     t_dyn, t_upd, t_solve, t_tick, t_qp, diffs, fails = ([], [], [], [],
                                                          [], [], 0)
+    iters = []
     for k, x in enumerate(states):
         refs = beh.references(0.0)
         refs.dcm = refs.dcm + 0.01 * np.array(
@@ -242,6 +246,9 @@ def run_bench_wbc(*, solver="osqp", ticks=300, seed=0) -> dict:
         t3 = time.perf_counter()
         if not sol.success:
             fails += 1
+        if solver in ("osqp", "clarabel"):
+            d = core.qp.last_result.get_solver_details()
+            iters.append(d.iter if solver == "osqp" else d.iterations)
         t_dyn.append(t1 - t0)
         t_upd.append(t2 - t1)
         t_solve.append(t3 - t2)
@@ -273,6 +280,8 @@ def run_bench_wbc(*, solver="osqp", ticks=300, seed=0) -> dict:
         "quadprog_solve_ms_p99": ms(t_qp, 99),
         "failures": fails,
         "objective_rel_diff_max": float(max(diffs)) if diffs else None,
+        "solver_iterations_median": float(np.median(iters)) if iters
+        else None,
     }
     res["solve_ratio_to_quadprog"] = res["solve_ms_median"] / \
         res["quadprog_solve_ms_median"]

@@ -572,6 +572,7 @@ class WbcProblem:
         self.box = self.prog.AddBoundingBoxConstraint(
             np.full(nx, -np.inf), np.full(nx, np.inf), self.x)
         self.last_x = None
+        self.last_result = None
         self._L = np.zeros((self.n_ineq, nx))
         self._lo = np.zeros(self.n_ineq)
         self._hi = np.zeros(self.n_ineq)
@@ -791,6 +792,7 @@ class WbcProblem:
         t0 = time.perf_counter()
         if cfg.solver in ("osqp", "clarabel"):
             result = self.solver.Solve(self.prog, self.last_x, self.options)
+            self.last_result = result      # solver details (bench wbc)
             ok = result.is_success()
             # self.x is every decision variable of the program, in order,
             # so the raw solution vector is GetSolution(self.x).
@@ -1133,29 +1135,30 @@ class WbcCore:
         """One control tick at the estimated state ``x`` (controller
         model [q; v]).  Never returns a non-finite torque."""
         cfg = self.cfg
-        decay = math.exp(-self.dt / cfg.fallback_decay_s)
-        fallback_tau = np.where(np.isfinite(last_tau), last_tau, 0.0) * decay
-        nan_log = np.zeros(15)
 
-        def fallback(code, solve_s=0.0, integ=integrals, log=nan_log):
-            return TickResult(fallback_tau, np.zeros(self.cm.nv),
+        def fallback(code, solve_s=0.0, integ=integrals, log=None):
+            decay = math.exp(-self.dt / cfg.fallback_decay_s)
+            tau = np.where(np.isfinite(last_tau), last_tau, 0.0) * decay
+            return TickResult(tau, np.zeros(self.cm.nv),
                               np.zeros((NUM_CONTACTS, 3)), np.zeros(2),
-                              np.asarray(integ, float), code, solve_s, log)
+                              np.asarray(integ, float), code, solve_s,
+                              np.zeros(15) if log is None else log)
 
         if not np.all(np.isfinite(x)):
             return fallback(STATUS_BAD_STATE)
         terms = self.cm.terms(x)
         rows, integ, dlog, hdot_d = self.task_rows(terms, refs, integrals)
-        active = np.asarray(refs.support) > 0.0
-        upper = np.repeat(np.clip(refs.support, 0.0, 1.0) * self.rho_max, 4)
-        upper[~np.repeat(active, 4)] = 0.0
-        self.qp.update(terms, rows, upper)
+        sup = np.asarray(refs.support, float)
+        upper = np.minimum(np.maximum(sup, 0.0), 1.0) * self.rho_max
+        upper[~(sup > 0.0)] = 0.0
+        # Per corner (4 per foot); WbcProblem.update repeats per basis.
+        self.qp.update(terms, rows, np.repeat(upper, 4))
         sol = self.qp.solve()
         log = np.concatenate([dlog, np.zeros(2), terms.com,
                               [refs.omega]])
         if sol.success:
-            ldot = terms.A[3:] @ sol.qdd + terms.Adot_v[3:]
-            miss = np.linalg.norm(ldot - hdot_d[3:])
+            e = terms.A[3:] @ sol.qdd + terms.Adot_v[3:] - hdot_d[3:]
+            miss = math.sqrt(e @ e)
             if miss > cfg.max_momentum_error_ratio * self.cm.mass * GRAVITY:
                 r = fallback(STATUS_INADMISSIBLE, sol.solve_s, integrals,
                              log)
@@ -1173,9 +1176,8 @@ class WbcCore:
         cop = (fz @ terms.p_corners[:, 0:2] / total if total > 1e-6
                else np.zeros(2))
         log[9:11] = cop
-        tau = np.clip(sol.tau, -self.cm.effort * max(
-            cfg.torque_limit_scale, 0.0), self.cm.effort *
-            max(cfg.torque_limit_scale, 0.0))
+        lim = self.cm.effort * max(cfg.torque_limit_scale, 0.0)
+        tau = np.minimum(np.maximum(sol.tau, -lim), lim)
         return TickResult(tau, sol.qdd, sol.f, cop, integ, STATUS_OK,
                           sol.solve_s, log, sol)
 
