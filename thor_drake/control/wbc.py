@@ -198,9 +198,7 @@ class WholeBodyQp:
             "quadprog" (dense solvers fed from the program's own matrices;
             optional packages, see ``pip install .[bench]``).
         solver_tolerance: absolute/relative tolerance of OSQP, Clarabel
-            and proxsuite.  (1e-6 lets OSQP's polish find the exact optimum
-            also while a foot unloads, but there it needs ~6x the
-            iterations: stand_single solve p99 1.7 -> 7.7 ms.)
+            and proxsuite.
         solver_max_iter: iteration cap (OSQP/Clarabel).
         friction_coefficient: mu of the friction pyramid (eq. 3.11); 0.6,
             below the cement's 0.8, for margin.
@@ -620,6 +618,9 @@ class WbcProblem:
             # ADMM iterate (leg torques ~0.5 N m off the exact optimum).
             # Unscaled, the polish succeeds: same optimum as quadprog to
             # 1e-11 N m, solve 0.81 -> 0.35 ms (docs/wbc.md, "Solvers").
+            # eps stays solver_tolerance (1e-5): at 1e-6 the polish also
+            # finds the optimum while a foot unloads, but there OSQP needs
+            # ~6x the iterations (stand_single solve p99 1.7 -> 7.7 ms).
             for k, v in (("eps_abs", cfg.solver_tolerance),
                          ("eps_rel", cfg.solver_tolerance),
                          ("max_iter", int(cfg.solver_max_iter)),
