@@ -12,7 +12,7 @@ actuation: !IdealActuation
   bus_rate_hz: 500.0
 controller: !WholeBodyQp
   rate_hz: 150.0
-  solver: osqp
+  solver: quadprog
   stand:
     mode: double
     com_height_m: 0.80

@@ -14,7 +14,7 @@ initial:
 actuation: !SeaActuation {}
 controller: !WholeBodyQp
   rate_hz: 150.0
-  solver: osqp
+  solver: quadprog
   stand:
     mode: double
     com_height_m: 0.80

@@ -12,7 +12,7 @@ actuation: !IdealActuation
   bus_rate_hz: 500.0
 controller: !WholeBodyQp
   rate_hz: 150.0
-  solver: osqp
+  solver: quadprog
   stand:
     mode: single
     support_foot: right

@@ -12,7 +12,7 @@ initial:
 actuation: !SeaActuation {}
 controller: !WholeBodyQp
   rate_hz: 150.0
-  solver: osqp
+  solver: quadprog
   stand:
     mode: single
     support_foot: right

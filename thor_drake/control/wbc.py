@@ -194,9 +194,11 @@ class WholeBodyQp:
     Attributes:
         rate_hz: controller rate (Hz): 150 on THOR (Sec. 3.6), 200 in the
             Ch. 4 simulations.
-        solver: "osqp" (Drake's OSQP, default), "clarabel", "proxsuite" or
-            "quadprog" (dense solvers fed from the program's own matrices;
-            optional packages, see ``pip install .[bench]``).
+        solver: "quadprog" (default: the Goldfarb-Idnani dual active-set
+            method THOR ran as QuadProg++, fed from the program's own
+            matrices; the fastest measured, docs/wbc.md), "osqp" (Drake's
+            OSQP), "clarabel" (Drake's Clarabel) or "proxsuite" (dense, from
+            the program's matrices; optional, ``pip install .[bench]``).
         solver_tolerance: absolute/relative tolerance of OSQP, Clarabel
             and proxsuite.
         solver_max_iter: iteration cap (OSQP/Clarabel).
@@ -245,7 +247,7 @@ class WholeBodyQp:
             setpoint the estimate advanced by half a tick.
     """
     rate_hz: float = 150.0
-    solver: str = "osqp"
+    solver: str = "quadprog"
     solver_tolerance: float = 1e-5
     solver_max_iter: int = 4000
     friction_coefficient: float = 0.6
