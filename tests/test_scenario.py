@@ -159,3 +159,15 @@ def test_schema_reference_is_current():
 
     assert (REPO / "docs" / "scenarios.md").read_text() == \
         schema_doc.render()
+
+
+def test_graphviz_output_names_the_layers(tmp_path):
+    out = tmp_path / "thor.dot"
+    code = cli.main(["run", str(REPO / "diagrams" / "stand_sea.yaml"),
+                     "--duration", "0", "--graphviz", str(out)])
+    assert code == 0
+    dot = out.read_text()
+    assert dot.startswith("digraph")
+    for name in ("station", "sea_bank", "sea_force_controller",
+                 "joint_impedance", "joint_state_estimator", "can_bus"):
+        assert name in dot

@@ -26,6 +26,9 @@ def add_parser(subparsers) -> None:
                    help="write a standalone Meshcat HTML recording")
     p.add_argument("--metrics", metavar="OUT.json", default=None,
                    help="write the metrics JSON")
+    p.add_argument("--graphviz", metavar="OUT.dot", default=None,
+                   help="write the diagram's Graphviz description (render "
+                   "with `dot -Tsvg`)")
     p.set_defaults(func=_run)
     bench.add_parser(subparsers)
 
@@ -39,7 +42,8 @@ def _run(args) -> int:
         raise ThorInputError(f"--duration must be >= 0, got {args.duration}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
     result = run(scenario=scenario, duration=args.duration,
-                 record=args.record, metrics_path=args.metrics)
+                 record=args.record, metrics_path=args.metrics,
+                 graphviz=args.graphviz)
     json.dump(result.metrics, sys.stdout, indent=2, sort_keys=True)
     print()
     return 0

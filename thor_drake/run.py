@@ -84,7 +84,8 @@ class RunResult:
 
 
 def run(*, scenario: Scenario, duration: float = None, record: str = None,
-        metrics_path: str = None, realtime_rate: float = 0.0) -> RunResult:
+        metrics_path: str = None, realtime_rate: float = 0.0,
+        graphviz: str = None) -> RunResult:
     """Simulates ``scenario``; returns its metrics and the diagram.
 
     Args:
@@ -94,10 +95,12 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
         metrics_path: path of the metrics JSON to write.
         realtime_rate: Simulator target real-time rate (0 = as fast as
             possible).
+        graphviz: path of the diagram's Graphviz (dot) description to
+            write.
 
     Output files are written whole at the end, or not at all.
     """
-    for path in (record, metrics_path):
+    for path in (record, metrics_path, graphviz):
         if path is not None:
             check_writable(path)
     duration = scenario.simulation_duration if duration is None else duration
@@ -107,6 +110,8 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
         raise ThorInputError(f"duration must be >= 0, got {duration}")
     meshcat = make_meshcat() if record else None
     built = build_diagram(scenario, meshcat=meshcat)
+    if graphviz is not None:
+        write_atomic(graphviz, built.diagram.GetGraphvizString(max_depth=2))
     with quiet_drake_warnings():
         simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
