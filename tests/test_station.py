@@ -75,12 +75,18 @@ def test_foot_sensors_measure_the_weight_above_them(stand_run):
         assert -0.09 < cop_x < 0.16 and abs(cop_y) < 0.07
 
 
-def _station_context(noise):
+def _station_context(noise, seed=0):
+    """The stand diagram ready to simulate, as run() prepares it: the random
+    context first (it resets every state, the plant's included), then the
+    initial conditions."""
+    from pydrake.common import RandomGenerator
+
     scenario = load_scenario(STAND, overrides=[f"sensors.noise={noise}"])
     built = build_diagram(scenario)
     with quiet_drake_warnings():
         simulator = Simulator(built.diagram)
     ctx = simulator.get_mutable_context()
+    built.diagram.SetRandomContext(ctx, RandomGenerator(seed))
     set_initial_conditions(built, ctx)
     return built, simulator, ctx
 
@@ -109,16 +115,17 @@ def test_encoders_are_quantized_to_15_bits_and_imu_matches_truth():
 
 def test_sensor_noise_is_seeded_and_switchable():
     outs = []
-    for noise in ("true", "true", "false"):
-        built, simulator, ctx = _station_context(noise)
-        built.diagram.SetRandomContext(ctx, __import__(
-            "pydrake.common", fromlist=["RandomGenerator"]).RandomGenerator(7))
+    for noise, seed in (("true", 7), ("true", 7), ("false", 7), ("true", 8)):
+        built, simulator, ctx = _station_context(noise, seed)
         simulator.AdvanceTo(0.05)
         sctx = built.station.GetMyContextFromRoot(ctx)
         outs.append(built.station.GetOutputPort(
             "foot_wrench_left").Eval(sctx).copy())
     np.testing.assert_array_equal(outs[0], outs[1])
     assert not np.allclose(outs[0], outs[2])
+    assert not np.allclose(outs[0], outs[3])
+    # The noise is about the configured 1 N / 0.1 N m per axis.
+    assert np.max(np.abs(outs[0] - outs[2])) < 5.0
 
 
 def test_ideal_actuation_is_the_impedance_law_clamped_and_rejects_nan():
