@@ -9,18 +9,3 @@ library users can catch it like any ``ValueError``.
 
 class ThorInputError(ValueError):
     """Bad user input: the message names the file, key or value at fault."""
-
-
-def require(condition: bool, message: str) -> None:
-    """Raises ThorInputError(message) unless ``condition`` holds."""
-    if not condition:
-        raise ThorInputError(message)
-
-
-def require_finite(name: str, value) -> None:
-    """Raises ThorInputError if any element of ``value`` is NaN or inf."""
-    import numpy as np
-
-    arr = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise ThorInputError(f"{name} must be finite, got {value!r}")

@@ -80,12 +80,6 @@ def _union_members(tp):
     return [a for a in typing.get_args(tp) if a is not type(None)]
 
 
-def _is_optional(tp):
-    return _origin(tp) in (typing.Union, getattr(__import__("types"),
-                                                 "UnionType", None)) and \
-        type(None) in typing.get_args(tp)
-
-
 def _is_union(tp):
     import types
 
