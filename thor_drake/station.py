@@ -537,7 +537,12 @@ def make_station(scenario):
     plant.Finalize()
     jm = model.JointMap.make(plant, model_instance=robot)
     if sea:
-        act = _add_sea_actuation(b, plant, robot, jm, scenario.actuation)
+        # Every random element follows the scenario's seed: the load-cell
+        # noise too.
+        a = scenario.actuation
+        a = dataclasses.replace(a, sea=dataclasses.replace(
+            a.sea, seed=scenario.random_seed))
+        act = _add_sea_actuation(b, plant, robot, jm, a)
     else:
         act = _add_ideal_actuation(b, plant, robot, jm, scenario.actuation)
 

@@ -44,7 +44,9 @@ class SeaActuation:
     """Series elastic leg actuators with the cascaded joint controller.
 
     Attributes:
-        sea: the SEA plant (Tables 2.2, 2.3; friction, sensors).
+        sea: the SEA plant (Tables 2.2, 2.3; friction, sensors).  In a
+            scenario, the load-cell noise is seeded by the scenario's
+            ``random_seed`` (``sea.seed`` is then ignored).
         force_controller: the force loop (eqs. 2.17-2.19).
         impedance: joint impedance on the motor controllers (eqs. 2.20,
             3.25, 3.26).
