@@ -3,7 +3,10 @@
 Writes to --out-dir:
   fig2_13_hip_chirp.png        hip yaw-roll chirp: setpoints, estimates,
                                feedforward vs load-cell torque, and the
-                               velocity-estimate errors of Fig. 2.14
+                               velocity-estimate errors
+  fig2_14_velocity_estimates.png  hip roll velocity, eq. 2.14 against the
+                               encoder derivative, and each error split
+                               into D(s) lag and sensor noise
   fig2_15_impedance.png        torque vs displacement (K run) and torque vs
                                velocity (B run) with the commanded lines
   joint_impedance_bode.png     hip roll compliance |q / tau_ext| of the
@@ -45,7 +48,8 @@ def run(*, out_dir):
     from thor_drake.analysis.frequency import frequency_response
     from thor_drake.errors import ThorInputError
     from thor_drake.io import save_figure_atomic
-    from thor_drake.viz.joint_plots import plot_chirp
+    from thor_drake.viz.joint_plots import (plot_chirp,
+                                            plot_velocity_estimates)
 
     if not os.path.isdir(out_dir):
         raise ThorInputError(f"--out-dir {out_dir} is not a directory")
@@ -53,6 +57,8 @@ def run(*, out_dir):
     chirp, logs = le.hip_chirp()
     figures["fig2_13"] = chirp
     plot_chirp(logs, os.path.join(out_dir, "fig2_13_hip_chirp.png"))
+    plot_velocity_estimates(
+        logs, chirp, os.path.join(out_dir, "fig2_14_velocity_estimates.png"))
 
     # Fig. 2.15 needs the raw samples: rerun the identification runs here.
     ident = le.impedance_identification(duration=6.0)

@@ -31,3 +31,18 @@ def test_unwritable_plot(tmp_path, capsys):
     code = cli.main(["joint", "chirp", "--plot",
                      str(tmp_path / "no" / "x.png")])
     assert code == 2 and "does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_chirp_json_and_velocity_plot(tmp_path, capsys):
+    """The chirp's JSON carries the Fig. 2.14 decomposition, and
+    --plot-velocity writes the figure."""
+    png = tmp_path / "v.png"
+    assert cli.main(["joint", "chirp", "--duration", "1.5",
+                     "--plot-velocity", str(png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    v = out["roll"]["velocity_estimates"]
+    for key in ("error_rms", "lag_rms", "noise_rms", "noise_rms_predicted"):
+        assert set(v[key]) == {"sea", "encoder"}
+    assert v["ratio_bound_vs_true"] >= v["ratio_vs_true"]
+    assert png.stat().st_size > 10000

@@ -3,12 +3,15 @@ tracking (Fig. 2.13), velocity estimates (Fig. 2.14), impedance
 identification (Fig. 2.15) and the impedance loop's stability (Sec.
 2.4.3)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from thor_drake.actuation import impedance_analysis as ia
 from thor_drake.actuation import leg_experiments as mut
 from thor_drake.actuation.leg_stand import InverseDynamics, HANG_POSTURE
+from thor_drake.actuation.sea_chain import SeaActuation
 
 
 @pytest.fixture(scope="module")
@@ -103,11 +106,80 @@ def test_highest_stable_hip_roll_stiffness_confirmed_by_simulation():
 @pytest.mark.slow
 def test_velocity_estimates_track_the_true_velocity(chirp):
     """Fig. 2.14: both estimates follow the true velocity (RMS error a few
-    per cent of the roll velocity amplitude).  The dissertation's 3x
-    advantage of eq. 2.14 over the encoder derivative does not come out of
-    this model: see docs/joint_space.md."""
+    per cent of the roll velocity amplitude)."""
     figures, _ = chirp
     roll = figures["roll"]
     amplitude = 0.2 * 2 * np.pi * 1.25
     assert roll["velocity_error_rms_sea_rad_s"] < 0.03 * amplitude
     assert roll["velocity_error_rms_encoder_rad_s"] < 0.03 * amplitude
+
+
+def _perfect_sensors():
+    base = SeaActuation()
+    return dataclasses.replace(base, encoder_bits=32, sea=dataclasses.replace(
+        base.sea, noise_enabled=False, quantization_enabled=False))
+
+
+def test_perfect_sensors_give_d_of_s_of_the_joint_angle():
+    """With noise and quantization off, the encoder-derivative estimate is
+    exactly the estimator's D(s) of the joint angle two ticks late, and
+    eq. 2.14 is D(s) of the angle one tick late up to its small kinematic
+    error (filtering in actuator space, J^-1 at the encoder angle): the
+    delays the Fig. 2.14 decomposition rests on."""
+    figures, _ = mut.hip_chirp(duration=1.5, actuation=_perfect_sensors())
+    for axis in ("yaw", "roll"):
+        v = figures[axis]["velocity_estimates"]
+        assert v["noise_rms"]["encoder"] < 1e-5
+        assert v["noise_rms"]["sea"] < 0.2 * v["lag_rms"]["sea"]
+        assert v["noise_rms_predicted"]["sea"] == 0.0
+
+
+@pytest.mark.slow
+def test_velocity_estimate_noise_matches_the_sensor_resolutions(chirp):
+    """Fig. 2.14 decomposed: the noise on each estimate (its deviation from
+    a perfect sensor read through the same D(s)) is what the sensor
+    specifications predict, within 10%: 15-bit joint encoder quantization
+    for the encoder derivative; 2 N RMS load-cell noise plus the 12-bit ADC
+    step (and the motor encoder's count) through 1/k_S and J^-1 for eq.
+    2.14."""
+    figures, _ = chirp
+    for axis in ("yaw", "roll"):
+        v = figures[axis]["velocity_estimates"]
+        for path in ("sea", "encoder"):
+            np.testing.assert_allclose(v["noise_rms"][path],
+                                       v["noise_rms_predicted"][path],
+                                       rtol=0.10, err_msg=f"{axis} {path}")
+        # Noise and lag are independent: the errors add in quadrature.
+        for path in ("sea", "encoder"):
+            np.testing.assert_allclose(
+                v["error_rms"][path],
+                np.hypot(v["lag_rms"][path], v["noise_rms"][path]),
+                rtol=0.05, err_msg=f"{axis} {path}")
+
+
+@pytest.mark.slow
+def test_eq_2_14_beats_the_encoder_at_the_sensor_resolution_limit():
+    """Sec. 2.5.2's argument for eq. 2.14 is resolution: with the load
+    cells at their 12-bit ADC step (no added noise), the eq. 2.14 noise on
+    the hip roll is about a third of the 15-bit encoder derivative's, as
+    the resolutions predict (within 10%)."""
+    base = SeaActuation()
+    act = dataclasses.replace(base, sea=dataclasses.replace(
+        base.sea, noise_enabled=False))
+    figures, _ = mut.hip_chirp(actuation=act)
+    v = figures["roll"]["velocity_estimates"]
+    predicted = (v["noise_rms_predicted"]["encoder"] /
+                 v["noise_rms_predicted"]["sea"])
+    assert predicted > 2.5
+    np.testing.assert_allclose(v["noise_ratio"], predicted, rtol=0.10)
+
+
+def test_velocity_figures_need_logs_at_the_estimator_rate():
+    t = np.arange(5) * 2.5e-3
+    logs = {"state": (t, np.zeros((24, 5))),
+            "velocity_sea": (t, np.zeros((12, 5))),
+            "velocity_encoder": (t, np.zeros((12, 5)))}
+    with pytest.raises(ValueError, match="estimator period"):
+        mut.velocity_estimate_figures(logs, SeaActuation())
+
+

@@ -18,7 +18,10 @@ def add_parser(subparsers) -> None:
     c.add_argument("--duration", type=float, default=6.0, metavar="S")
     c.add_argument("--mass-error", type=float, default=0.10,
                    help="controller-model leg mass error (default 0.10)")
-    c.add_argument("--plot", metavar="OUT.png", default=None)
+    c.add_argument("--plot", metavar="OUT.png", default=None,
+                   help="Fig. 2.13 style plot of the chirp")
+    c.add_argument("--plot-velocity", metavar="OUT.png", default=None,
+                   help="Fig. 2.14 style plot of the velocity estimates")
     c.add_argument("--json", action="store_true",
                    help="print the figures as JSON (the default output)")
     c.set_defaults(func=_chirp)
@@ -51,14 +54,19 @@ def _chirp(args) -> int:
     if not -0.5 < args.mass_error < 1.0:
         raise ThorInputError(
             f"--mass-error must be in (-0.5, 1), got {args.mass_error}")
-    if args.plot:
-        check_writable(args.plot)
+    for path in (args.plot, args.plot_velocity):
+        if path:
+            check_writable(path)
     figures, logs = hip_chirp(duration=args.duration,
                               mass_error=args.mass_error)
     if args.plot:
         from thor_drake.viz.joint_plots import plot_chirp
 
         plot_chirp(logs, args.plot)
+    if args.plot_velocity:
+        from thor_drake.viz.joint_plots import plot_velocity_estimates
+
+        plot_velocity_estimates(logs, figures, args.plot_velocity)
     json.dump(figures, sys.stdout, indent=2)
     print()
     return 0
