@@ -381,6 +381,17 @@ def test_bench_wbc_runs_and_matches_quadprog():
         assert r[k] > 0
 
 
+def test_bench_wbc_defaults_to_the_controllers_solver(capsys):
+    import json
+
+    from thor_drake.cli import main
+    from thor_drake.control.wbc import WholeBodyQp
+
+    assert main(["bench", "wbc", "--ticks", "10", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert list(out["results"]) == [WholeBodyQp().solver]
+
+
 def test_cli_bad_input_exit_2(capsys):
     from thor_drake.cli import main
 

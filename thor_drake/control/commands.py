@@ -144,20 +144,22 @@ def add_bench_parser(subparsers) -> None:
         "same QPs solved by the quadprog package (Goldfarb-Idnani) as the "
         "same-run reference.")
     p.add_argument("--ticks", type=int, default=300)
-    p.add_argument("--solver", default="osqp",
-                   help="osqp, clarabel, proxsuite, quadprog or all")
+    p.add_argument("--solver", default=None,
+                   help="osqp, clarabel, proxsuite, quadprog or all "
+                   "(default: the controller's default solver)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_bench_wbc)
 
 
 def _bench_wbc(args) -> int:
-    from thor_drake.control.wbc import SOLVERS
+    from thor_drake.control.wbc import SOLVERS, WholeBodyQp
     from thor_drake.errors import ThorInputError
 
     if args.ticks < 10:
         raise ThorInputError("--ticks must be >= 10")
-    solvers = list(SOLVERS) if args.solver == "all" else [args.solver]
+    solver = WholeBodyQp().solver if args.solver is None else args.solver
+    solvers = list(SOLVERS) if solver == "all" else [solver]
     for s in solvers:
         if s not in SOLVERS:
             raise ThorInputError(f"--solver must be one of {SOLVERS} or "
@@ -210,7 +212,7 @@ def bench_states(cm, ticks, seed=0, rate_hz=150.0):
     return out
 
 
-def run_bench_wbc(*, solver="osqp", ticks=300, seed=0) -> dict:
+def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
     """Times ``ticks`` controller ticks; the same QPs with quadprog."""
     from thor_drake import model
     from thor_drake.control.stand import StandBehavior, StandConfig
