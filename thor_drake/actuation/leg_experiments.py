@@ -160,21 +160,20 @@ def velocity_estimate_figures(logs, actuation: SeaActuation, *, keep=None,
     _, v_sea = logs["velocity_sea"]
     _, v_enc = logs["velocity_encoder"]
     a, c = derivative_filter(est.derivative_corner_hz, period)
-    ideal = {}
-    for path, ticks in SENSOR_AGE_TICKS.items():
-        late = np.concatenate([np.repeat(q[:, :1], ticks, axis=1),
-                               q[:, :q.shape[1] - ticks]], axis=1)
-        ideal[path] = scipy.signal.lfilter(
-            [c, -c], [1.0, -a], late - late[:, :1], axis=1)
+    # D(z) z^-ticks on the angle (from rest at the first sample).
+    ideal = {path: scipy.signal.lfilter(
+        np.r_[np.zeros(ticks), c, -c], [1.0, -a], q - q[:, :1], axis=1)
+        for path, ticks in SENSOR_AGE_TICKS.items()}
     gain = c * np.sqrt(2.0 / (1.0 + a))
     sea = actuation.sea
     var_force = (sea.load_cell_noise_rms ** 2 if sea.noise_enabled else 0.0)
     var_motor = 0.0
     if sea.quantization_enabled:
         var_force += sea.load_cell_lsb ** 2 / 12.0
-        screw = sea.ball_screw_pitch / (2 * np.pi * sea.pulley_ratio)
-        var_motor = (screw * 2 * np.pi / sea.encoder_counts_per_rev) ** 2 \
-            / 12.0
+        # One motor-encoder count in ball-screw travel (eq. 2.12).
+        count = sea.ball_screw_pitch / (sea.pulley_ratio *
+                                        sea.encoder_counts_per_rev)
+        var_motor = count ** 2 / 12.0
     sigma_length = np.sqrt(var_force / sea.spring_stiffness ** 2 +
                            var_motor)
     sigma_encoder = (2 * np.pi / 2 ** actuation.encoder_bits) / np.sqrt(12)
