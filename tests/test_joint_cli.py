@@ -27,8 +27,9 @@ def test_bad_input(argv, message, capsys):
     assert message in err and "Traceback" not in err
 
 
-def test_unwritable_plot(tmp_path, capsys):
-    code = cli.main(["joint", "chirp", "--plot",
+@pytest.mark.parametrize("option", ["--plot", "--plot-velocity"])
+def test_unwritable_plot(option, tmp_path, capsys):
+    code = cli.main(["joint", "chirp", option,
                      str(tmp_path / "no" / "x.png")])
     assert code == 2 and "does not exist" in capsys.readouterr().err
 
