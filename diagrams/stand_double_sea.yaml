@@ -15,7 +15,7 @@ actuation: !SeaActuation {}
 controller: !WholeBodyQp
   rate_hz: 150.0
   solver: quadprog
-  stand:
+  behavior: !Stand
     mode: double
     com_height_m: 0.80
 metrics:

@@ -254,7 +254,7 @@ def test_constant_omega_matches_eq_4_2_analytic():
         cfg = mut.DcmPlannerConfig(dt_s=dt, constant_omega=True)
         traj = mut.plan_dcm(plan, cfg)
         assert np.all(traj.omega == w0) and np.all(traj.omega_dot == 0.0)
-        np.testing.assert_allclose(traj.vrp_nominal[:, 2] - traj.ecmp[:, 2],
+        np.testing.assert_allclose(traj.vrp_nominal[:, 2] - traj.ecmp_nominal[:, 2],
                                    plan.com_height_m, rtol=1e-12)
         exact = _analytic_constant_omega(plan, w0, traj.t)
         errs[dt] = np.linalg.norm(traj.dcm_reverse - exact, axis=1).max()
@@ -412,9 +412,31 @@ def test_horizontal_moment_shifts_ecmp_by_eq_4_14(stairs):
     traj = mut.plan_dcm(stairs, horizontal_moment=tau)
     zdd = base.com_height_nominal[:, 2]
     scale = 1.0 / (60.0 * (G + zdd))
-    np.testing.assert_allclose(traj.ecmp[:, 0] - base.ecmp[:, 0],
-                               tau[1] * scale, rtol=1e-12)
-    np.testing.assert_allclose(traj.ecmp[:, 1] - base.ecmp[:, 1],
-                               -tau[0] * scale, rtol=1e-12)
-    np.testing.assert_array_equal(traj.ecmp[:, 2], base.ecmp[:, 2])
+    np.testing.assert_allclose(
+        traj.ecmp_nominal[:, 0] - base.ecmp_nominal[:, 0], tau[1] * scale,
+        rtol=1e-12)
+    np.testing.assert_allclose(
+        traj.ecmp_nominal[:, 1] - base.ecmp_nominal[:, 1], -tau[0] * scale,
+        rtol=1e-12)
+    np.testing.assert_array_equal(traj.ecmp_nominal[:, 2],
+                                  base.ecmp_nominal[:, 2])
     np.testing.assert_array_equal(traj.omega, base.omega)
+
+
+@pytest.mark.parametrize("offset", [(0, 0, 0), (0.04, -0.03, 0.0)])
+def test_stored_ecmp_and_vrp_agree_through_eq_4_11(stairs, offset):
+    """Everywhere, the MPC window included, the stored eCMP is the stored
+    VRP lowered by g / (omega^2 - omega_dot) (eq. 4.11), also when the MPC
+    starts 5 cm off the plan; after the window it is the nominal eCMP."""
+    base = mut.plan_dcm(stairs)
+    traj = mut.plan_dcm(stairs, initial_dcm=base.dcm[0] + np.array(offset))
+    lam = traj.omega ** 2 - traj.omega_dot
+    np.testing.assert_allclose(traj.ecmp[:, 0:2], traj.vrp[:, 0:2],
+                               atol=1e-12)
+    np.testing.assert_allclose(traj.vrp[:, 2] - traj.ecmp[:, 2], G / lam,
+                               rtol=1e-12)
+    N = traj.mpc_steps
+    np.testing.assert_allclose(traj.ecmp[N + 1:], traj.ecmp_nominal[N + 1:],
+                               atol=1e-12)
+    if any(offset):
+        assert np.abs(traj.ecmp[:N] - traj.ecmp_nominal[:N]).max() > 1e-3

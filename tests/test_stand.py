@@ -8,7 +8,8 @@ import pytest
 from thor_drake import model
 from thor_drake.control import stand as mut
 from thor_drake.control import tasks
-from thor_drake.control.wbc import ControllerModel, WholeBodyQp
+from thor_drake.control.controller import WholeBodyQp
+from thor_drake.control.wbc import ControllerModel
 from thor_drake.errors import ThorInputError
 from thor_drake.scenario import load_scenario
 
@@ -116,14 +117,14 @@ def test_scenarios_load():
         s = load_scenario(DIAGRAMS / name)
         assert isinstance(s.controller, WholeBodyQp)
     s = load_scenario(DIAGRAMS / "stand_single.yaml")
-    assert s.controller.stand.mode == "single"
+    assert s.controller.behavior.mode == "single"
     assert s.push.force_n == [200.0, 0.0, 0.0] and s.push.duration_s == 0.1
     with pytest.raises(ThorInputError, match="solver"):
         load_scenario(DIAGRAMS / "stand_double.yaml",
                       overrides=["controller.solver=gurobi"])
     with pytest.raises(ThorInputError, match="mode"):
         load_scenario(DIAGRAMS / "stand_double.yaml",
-                      overrides=["controller.stand.mode=triple"])
+                      overrides=["controller.behavior.mode=triple"])
 
 
 def test_short_run_metrics_and_counted_nan_fallback(tmp_path):

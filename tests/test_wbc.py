@@ -127,7 +127,7 @@ def test_torques_equal_inverse_dynamics(cm, seed):
     relative) and the floating-base rows of the ID vanish (eq. 3.13 is
     exactly the top of eq. 3.1), at moving double-support states."""
     rng = np.random.default_rng(seed)
-    core = mut.WbcCore(mut.WholeBodyQp(), cm)
+    core = mut.WbcCore(mut.WbcConfig(), cm)
     x = cm.default_state()
     x[cm.qi] += 0.02 * rng.normal(size=30)
     x[cm.nq:] = 0.2 * rng.normal(size=cm.nv)
@@ -177,7 +177,7 @@ def static_deficit_bound(cfg, mass):
 @pytest.mark.parametrize("solver", ["osqp", "clarabel"])
 def test_static_contact_forces_sum_to_weight(cm, solver):
     """Sum f_z = m g within the derived bound (<< 1%)."""
-    cfg = mut.WholeBodyQp(solver=solver)
+    cfg = mut.WbcConfig(solver=solver)
     core = mut.WbcCore(cfg, cm)
     x = cm.default_state()
     com = cm.terms(x).com
@@ -200,7 +200,7 @@ def test_static_deficit_follows_regularisation(cm):
     the shortfall is visible and equals c / (w_l + c) with c from the
     solution's own rho (first-order stationarity), within the a priori
     bound."""
-    cfg = mut.WholeBodyQp(solver="clarabel", solver_tolerance=1e-9)
+    cfg = mut.WbcConfig(solver="clarabel", solver_tolerance=1e-9)
     cfg.weights.rho_regularization = 0.1
     core = mut.WbcCore(cfg, cm)
     x = cm.default_state()
@@ -238,7 +238,7 @@ def test_dense_solvers_match_osqp(cm):
     except ImportError:
         pass
     for solver in solvers:
-        core = mut.WbcCore(mut.WholeBodyQp(solver=solver), cm)
+        core = mut.WbcCore(mut.WbcConfig(solver=solver), cm)
         r = core.tick(x, _stand_refs(cm, x, com + [0.005, -0.003, 0]),
                       np.zeros(18), np.zeros(30))
         assert r.status == mut.STATUS_OK
@@ -257,7 +257,7 @@ def test_dense_solvers_match_osqp(cm):
 
 
 def test_program_is_built_once_and_updated_in_place(cm):
-    core = mut.WbcCore(mut.WholeBodyQp(), cm)
+    core = mut.WbcCore(mut.WbcConfig(), cm)
     prog = core.qp.prog
     n_costs = len(prog.GetAllCosts())
     n_cons = len(prog.GetAllConstraints())
@@ -274,7 +274,7 @@ def test_program_is_built_once_and_updated_in_place(cm):
 def test_fallback_when_torque_limits_below_gravity_load(cm):
     """Infeasible QP (limits at 2% of the effort limits, below the gravity
     load): finite torques decaying from the last good ones, reported."""
-    cfg = mut.WholeBodyQp(torque_limit_scale=0.02)
+    cfg = mut.WbcConfig(torque_limit_scale=0.02)
     core = mut.WbcCore(cfg, cm)
     x = cm.default_state()
     refs = _stand_refs(cm, x, cm.terms(x).com)
@@ -288,7 +288,7 @@ def test_fallback_when_torque_limits_below_gravity_load(cm):
     decay = math.exp(-1.0 / cfg.rate_hz / cfg.fallback_decay_s)
     np.testing.assert_allclose(r.tau, last * decay)
     # The same state with normal limits solves (the limits were the cause).
-    ok = mut.WbcCore(mut.WholeBodyQp(), cm).tick(x, refs, np.zeros(18),
+    ok = mut.WbcCore(mut.WbcConfig(), cm).tick(x, refs, np.zeros(18),
                                                  last)
     assert ok.status == mut.STATUS_OK
 
@@ -316,7 +316,7 @@ def test_leaf_system_nan_state_fallback(cm):
     every tick counted."""
     x = cm.default_state()
     x[cm.qi[3]] = np.nan
-    out = _run_leaf(cm, x, mut.WholeBodyQp(), ticks=3)
+    out = _run_leaf(cm, x, mut.WbcConfig(), ticks=3)
     st = out["solve_status"]
     assert st[0] == mut.STATUS_BAD_STATE
     assert st[2] == 3 and st[3] == 3
@@ -328,7 +328,7 @@ def test_leaf_system_nominal_tick(cm):
     """At the nominal standing state the torques hold the robot: finite,
     status ok, within the effort limits, knees loaded."""
     x = cm.default_state()
-    out = _run_leaf(cm, x, mut.WholeBodyQp(), ticks=2)
+    out = _run_leaf(cm, x, mut.WbcConfig(), ticks=2)
     st = out["solve_status"]
     assert st[0] == mut.STATUS_OK and st[2] == 0
     tau = out["joint_torque_feedforward"]
@@ -341,11 +341,11 @@ def test_config_validation():
     from thor_drake.errors import ThorInputError
 
     with pytest.raises(ThorInputError, match="solver"):
-        mut.validate_config(mut.WholeBodyQp(solver="cplex"))
+        mut.validate_config(mut.WbcConfig(solver="cplex"))
     with pytest.raises(ThorInputError, match="rate_hz"):
-        mut.validate_config(mut.WholeBodyQp(rate_hz=0.0))
+        mut.validate_config(mut.WbcConfig(rate_hz=0.0))
     with pytest.raises(ThorInputError, match="dcm_kp"):
-        mut.validate_config(mut.WholeBodyQp(dcm_kp=[1.0, 2.0]))
+        mut.validate_config(mut.WbcConfig(dcm_kp=[1.0, 2.0]))
 
 
 def test_table_3_1_defaults():
@@ -358,7 +358,7 @@ def test_table_3_1_defaults():
     assert g.swing_foot_kp_linear == [150, 150, 200]
     assert g.pelvis_kp_angular == [70, 70, 30]
     assert g.pelvis_ki_angular == [50, 50, 30]
-    cfg = mut.WholeBodyQp()
+    cfg = mut.WbcConfig()
     assert cfg.dcm_kp == [2.5, 2.5, 7.5] and cfg.dcm_ki == [0.75] * 3
     assert cfg.joint_range_horizon_s == 0.15
     beta = mut.friction_basis(0.6)
@@ -385,11 +385,11 @@ def test_bench_wbc_defaults_to_the_controllers_solver(capsys):
     import json
 
     from thor_drake.cli import main
-    from thor_drake.control.wbc import WholeBodyQp
+    from thor_drake.control.wbc import WbcConfig
 
     assert main(["bench", "wbc", "--ticks", "10", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert list(out["results"]) == [WholeBodyQp().solver]
+    assert list(out["results"]) == [WbcConfig().solver]
 
 
 def test_cli_bad_input_exit_2(capsys):
@@ -411,7 +411,7 @@ def test_actuator_force_rows_are_mechanism_forces(cm):
     act = make_leg_actuation()
     x = cm.default_state()
     refs = _stand_refs(cm, x, cm.terms(x).com + [0.01, 0.0, 0.0])
-    core = mut.WbcCore(mut.WholeBodyQp(solver="quadprog"), cm)
+    core = mut.WbcCore(mut.WbcConfig(solver="quadprog"), cm)
     r = core.tick(x, refs, np.zeros(18), np.zeros(30))
     assert r.status == mut.STATUS_OK
     z = np.concatenate([r.solution.qdd, r.solution.rho])
@@ -425,7 +425,7 @@ def test_actuator_force_rows_are_mechanism_forces(cm):
     np.testing.assert_allclose(rows + f0, f[idx], rtol=1e-9, atol=1e-6)
     peak = np.max(np.abs(f[idx]))
     # Limit the pair actuators below the unconstrained peak: it binds.
-    cfg = mut.WholeBodyQp(solver="quadprog",
+    cfg = mut.WbcConfig(solver="quadprog",
                           actuator_force_limit_n=0.7 * peak)
     r2 = mut.WbcCore(cfg, cm).tick(x, refs, np.zeros(18), np.zeros(30))
     assert r2.status == mut.STATUS_OK
@@ -456,7 +456,7 @@ def test_quadprog_matches_osqp_at_static_state(cm, mode, t):
     refs = beh.references(t)
     out, obj = {}, {}
     for solver in ("osqp", "quadprog"):
-        core = mut.WbcCore(mut.WholeBodyQp(solver=solver), cm)
+        core = mut.WbcCore(mut.WbcConfig(solver=solver), cm)
         r = core.tick(x, refs, np.zeros(18), np.zeros(30))
         assert r.status == mut.STATUS_OK, solver
         out[solver] = r

@@ -79,7 +79,7 @@ def add_controller(builder, station, scenario: Scenario, info=None):
     if isinstance(scenario.controller, PostureHold):
         add_posture_hold(builder, station, scenario)
     elif isinstance(scenario.controller, WholeBodyQp):
-        from thor_drake.control.stand import add_whole_body_controller
+        from thor_drake.control.controller import add_whole_body_controller
 
         add_whole_body_controller(builder, station, info, scenario)
     else:

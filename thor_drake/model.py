@@ -253,3 +253,58 @@ def joint_limits(names=cv.LEG_JOINTS):
     plant.Finalize()
     jm = JointMap.make(plant, names)
     return jm.lower.copy(), jm.upper.copy()
+
+
+# ---------------------------------------------------------------------------
+# Sole geometry shared by the controller, the estimator and the metrics
+# ---------------------------------------------------------------------------
+#: Depth of the sole bottom (``*_sole_frame``, where the corner spheres touch
+#: the ground) below the sole body origin, the F/T sensor (m).
+SOLE_DEPTH = 0.035
+#: The four sole corners in the sole body frame (m), columns: heel right,
+#: heel left, toe right, toe left (x toe-ward: heel -0.09, toe +0.16;
+#: y +-0.07: the 0.25 m x 0.14 m sole).
+SOLE_CORNERS = np.array([[-0.09, -0.07, -SOLE_DEPTH],
+                         [-0.09, 0.07, -SOLE_DEPTH],
+                         [0.16, -0.07, -SOLE_DEPTH],
+                         [0.16, 0.07, -SOLE_DEPTH]]).T
+#: Indices (into the 4 corners) of the heel and the toe corners.
+HEEL_CORNERS = (0, 1)
+TOE_CORNERS = (2, 3)
+#: ``*_sole_frame`` (the sole bottom, the swing-foot task point) in the
+#: sole body frame.
+SOLE_FRAME_OFFSET = np.array([0.0, 0.0, -SOLE_DEPTH])
+#: Sole centre (x, y) in the sole frame: the middle of the corner rectangle.
+SOLE_CENTER_XY = np.array([0.035, 0.0])
+
+
+def contact_corners(inset_m: float = 0.0) -> np.ndarray:
+    """(3, 4) contact points: the sole corners moved ``inset_m`` inwards
+    in x and y (the "virtual toe and heel contacts" of Sec. 3.7)."""
+    c = SOLE_CORNERS.copy()
+    c[0] = np.where(c[0] > SOLE_CENTER_XY[0], c[0] - inset_m,
+                    c[0] + inset_m)
+    c[1] = np.where(c[1] > 0, c[1] - inset_m, c[1] + inset_m)
+    return c
+
+
+def sole_center(R, p):
+    """World position of the sole centre (middle of the corner box) of a
+    sole frame at rotation ``R``, position ``p``."""
+    return p + R @ np.array([SOLE_CENTER_XY[0], SOLE_CENTER_XY[1], 0.0])
+
+
+def initial_foot_poses(cm, q_joints, *, ground_height=0.0, xy=(0.0, 0.0),
+                       yaw=0.0):
+    """World poses (R, p) of the two ``*_sole_frame`` and the pelvis
+    rotation at the start pose (soles level on the ground), for the
+    controller model ``cm`` (a ``ControllerModel``)."""
+    ctx = cm.plant.CreateDefaultContext()
+    set_standing_state(cm.plant, ctx, q_joints, ground_height=ground_height,
+                       xy=xy, yaw=yaw)
+    feet = []
+    for k in range(2):
+        X = cm.sole_frame[k].CalcPoseInWorld(ctx)
+        feet.append((X.rotation().matrix(), X.translation().copy()))
+    R_pelvis = cm.pelvis.EvalPoseInWorld(ctx).rotation().matrix()
+    return feet, R_pelvis

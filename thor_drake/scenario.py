@@ -140,7 +140,7 @@ class PostureHold:
     gains: JointGains = dc.field(default_factory=JointGains)
 
 
-from thor_drake.control.wbc import WholeBodyQp  # noqa: E402
+from thor_drake.control.controller import WholeBodyQp  # noqa: E402
 
 #: Tagged union: ``controller: !PostureHold {...}`` or ``!WholeBodyQp``.
 ControllerConfig = typing.Union[PostureHold, WholeBodyQp]
@@ -279,11 +279,9 @@ def validate(s: Scenario) -> Scenario:
                  "ft_force_noise_n", "ft_torque_noise_nm"):
         _nonnegative(f"sensors.{name}", getattr(s.sensors, name))
     if isinstance(s.controller, WholeBodyQp):
-        from thor_drake.control.stand import validate_stand
-        from thor_drake.control.wbc import validate_config
+        from thor_drake.control.controller import validate_whole_body_qp
 
-        validate_config(s.controller)
-        validate_stand(s.controller.stand)
+        validate_whole_body_qp(s.controller)
     if isinstance(s.controller, PostureHold):
         for f in dc.fields(JointGains):
             _nonnegative(f"controller.gains.{f.name}",
@@ -317,12 +315,24 @@ def load_scenario(filename=None, *, text=None, overrides=()) -> Scenario:
     if filename is not None:
         text = read_text(filename)
     scenario = load_typed(Scenario, text=text, source=source)
+    if filename is not None:
+        # Paths inside a scenario file are relative to that file.
+        from pathlib import Path
+
+        from thor_drake.control.controller import resolve_plan_path
+
+        resolve_plan_path(scenario.controller, Path(filename).parent)
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep:
             raise ThorInputError(
                 f"--set expects dotted.key=value, got {item!r}")
         apply_override(scenario, key.strip(), value.strip())
+    # Paths given on the command line are relative to the current
+    # directory.
+    from thor_drake.control.controller import resolve_plan_path
+
+    resolve_plan_path(scenario.controller, ".")
     return validate(scenario)
 
 

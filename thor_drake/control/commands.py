@@ -80,7 +80,7 @@ def push_trial(scenario, direction, impulse_ns, *, after_s=2.5):
     """One run with the push scaled to ``impulse_ns``; returns a dict."""
     import copy
 
-    from thor_drake.control.wbc import WholeBodyQp
+    from thor_drake.control.controller import WholeBodyQp
     from thor_drake.errors import ThorInputError
     from thor_drake.run import run
     from thor_drake.scenario import Push
@@ -153,12 +153,12 @@ def add_bench_parser(subparsers) -> None:
 
 
 def _bench_wbc(args) -> int:
-    from thor_drake.control.wbc import SOLVERS, WholeBodyQp
+    from thor_drake.control.wbc import SOLVERS, WbcConfig
     from thor_drake.errors import ThorInputError
 
     if args.ticks < 10:
         raise ThorInputError("--ticks must be >= 10")
-    solver = WholeBodyQp().solver if args.solver is None else args.solver
+    solver = WbcConfig().solver if args.solver is None else args.solver
     solvers = list(SOLVERS) if solver == "all" else [solver]
     for s in solvers:
         if s not in SOLVERS:
@@ -217,11 +217,11 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
     from thor_drake import model
     from thor_drake.control.stand import StandBehavior, StandConfig
     from thor_drake.control.stand import initial_foot_poses
-    from thor_drake.control.wbc import (ControllerModel, WbcCore,
-                                        WholeBodyQp, DenseQuadprog)
+    from thor_drake.control.wbc import (ControllerModel, WbcConfig, WbcCore,
+                                        DenseQuadprog)
 
     cm = ControllerModel()
-    core = WbcCore(WholeBodyQp(solver=solver), cm)
+    core = WbcCore(WbcConfig(solver=solver), cm)
     q_nom = model.nominal_joint_positions()
     feet, R = initial_foot_poses(cm, q_nom)
     beh = StandBehavior(config=StandConfig(), foot_poses=feet, pelvis_R=R,
@@ -240,7 +240,7 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
         t0 = time.perf_counter()
         terms = cm.terms(x)
         t1 = time.perf_counter()
-        rows, integ, _, _ = core.task_rows(terms, refs, integ)
+        rows, integ, _, _, _ = core.task_rows(terms, refs, integ)
         upper = np.full(8, core.rho_max)
         core.qp.update(terms, rows, upper)
         t2 = time.perf_counter()

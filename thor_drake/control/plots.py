@@ -56,8 +56,9 @@ def push_response_series(result) -> dict:
         if fz > 0:
             cop_meas[:, min(k, len(ts) - 1)] = num / fz
     cfg = built.scenario.controller
-    support = cv.FEET.index(cfg.stand.support_foot) \
-        if cfg.stand.mode == "single" else None
+    beh = cfg.behavior
+    support = (cv.FEET.index(beh.support_foot)
+               if getattr(beh, "mode", None) == "single" else None)
     region = None
     if support is not None:
         c = X_soles[-1][support].multiply(contact_corners(

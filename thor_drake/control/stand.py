@@ -21,8 +21,8 @@ robot's map origin: the initial ``xy``/``yaw`` and ground height, the same
 assumption the estimator starts from), so the behaviour has no input and
 no algebraic loop.
 
-``add_whole_body_controller`` wires estimator -> behaviour -> WBC to the
-station; ``controller_metrics`` adds the Chapter 3 metrics to a run.
+The controller recipe that wires estimator -> behaviour -> WBC to the
+station is :func:`thor_drake.control.controller.add_whole_body_controller`.
 """
 
 import dataclasses as dc
@@ -40,8 +40,8 @@ GRAVITY = 9.81
 
 
 @dc.dataclass
-class StandConfig:
-    """The stand behaviour.
+class Stand:
+    """The stand behaviour (``behavior: !Stand {...}``).
 
     Attributes:
         mode: "double" (balance on both feet) or "single" (shift, unload
@@ -65,49 +65,32 @@ class StandConfig:
     lift_height_m: float = 0.05
 
 
-def validate_stand(s: StandConfig) -> StandConfig:
+#: Former name, kept for existing code.
+StandConfig = Stand
+
+
+def validate_stand(s: Stand) -> Stand:
     if s.mode not in ("double", "single"):
-        raise ThorInputError("controller.stand.mode must be 'double' or "
+        raise ThorInputError("controller.behavior.mode must be 'double' or "
                              f"'single', got {s.mode!r}")
     if s.support_foot not in cv.FEET:
-        raise ThorInputError("controller.stand.support_foot must be 'left' "
+        raise ThorInputError("controller.behavior.support_foot must be 'left' "
                              f"or 'right', got {s.support_foot!r}")
     if not (s.com_height_m > 0.3):
-        raise ThorInputError("controller.stand.com_height_m must be > 0.3")
+        raise ThorInputError("controller.behavior.com_height_m must be > 0.3")
     if not (0 <= s.shift_start_s <= s.shift_end_s
             and s.unload_start_s <= s.unload_end_s <= s.lift_end_s
             and s.shift_start_s <= s.unload_start_s):
         raise ThorInputError(
-            "controller.stand: need 0 <= shift_start_s <= shift_end_s, "
+            "controller.behavior: need 0 <= shift_start_s <= shift_end_s, "
             "shift_start_s <= unload_start_s <= unload_end_s <= lift_end_s")
     if not (0 <= s.lift_height_m < 0.3):
-        raise ThorInputError("controller.stand.lift_height_m must be in "
+        raise ThorInputError("controller.behavior.lift_height_m must be in "
                              "[0, 0.3)")
     return s
 
 
-def initial_foot_poses(cm, q_joints, *, ground_height=0.0, xy=(0.0, 0.0),
-                       yaw=0.0):
-    """World poses (R, p) of the two ``*_sole_frame`` and the pelvis
-    rotation at the start pose (soles level on the ground)."""
-    from thor_drake import model
-
-    ctx = cm.plant.CreateDefaultContext()
-    model.set_standing_state(cm.plant, ctx, q_joints,
-                             ground_height=ground_height, xy=xy, yaw=yaw)
-    feet = []
-    for k in range(2):
-        X = cm.sole_frame[k].CalcPoseInWorld(ctx)
-        feet.append((X.rotation().matrix(), X.translation().copy()))
-    R_pelvis = cm.pelvis.EvalPoseInWorld(ctx).rotation().matrix()
-    return feet, R_pelvis
-
-
-def sole_center(R, p):
-    """World position of the sole centre (middle of the corner box)."""
-    from thor_drake.control.wbc import SOLE_CENTER_XY
-
-    return p + R @ np.array([SOLE_CENTER_XY[0], SOLE_CENTER_XY[1], 0.0])
+from thor_drake.model import initial_foot_poses, sole_center  # noqa: E402,F401
 
 
 class StandBehavior(LeafSystem):
@@ -122,7 +105,7 @@ class StandBehavior(LeafSystem):
         - dcm_reference     (3)
     """
 
-    def __init__(self, *, config: StandConfig, foot_poses, pelvis_R,
+    def __init__(self, *, config: Stand, foot_poses, pelvis_R,
                  q_reference, ground_height=0.0):
         super().__init__()
         validate_stand(config)
@@ -194,113 +177,6 @@ class StandBehavior(LeafSystem):
             foot_w=np.zeros((2, 3)), foot_wd=np.zeros((2, 3)),
             pelvis_R=self._pelvis_R, pelvis_w=z3, pelvis_wd=z3,
             q=self._q, qd=np.zeros(n), qdd=np.zeros(n))
-
-
-# ---------------------------------------------------------------------------
-# Recipe
-# ---------------------------------------------------------------------------
-def add_whole_body_controller(builder, station, info, scenario):
-    """Estimator (Sec. 3.6.2) -> stand behaviour -> WBC (Sec. 3.4) ->
-    station setpoints.  Returns the systems by name."""
-    from pydrake.systems.primitives import LogVectorOutput
-
-    from thor_drake import model
-    from thor_drake.control.wbc import (ControllerModel, WholeBodyController,
-                                        validate_config)
-    from thor_drake.estimation.state_estimator import StateEstimator
-
-    cfg = validate_config(scenario.controller)
-    if not cfg.estimator.rate_hz > 0:
-        raise ThorInputError("controller.estimator.rate_hz must be > 0")
-    s = scenario
-    ground = info.terrain.height_at(*s.initial.xy_m)
-    cm = ControllerModel()
-    q_nom = model.nominal_joint_positions(s.initial.crouch_rad)
-    feet, R_pelvis = initial_foot_poses(
-        cm, q_nom, ground_height=ground, xy=s.initial.xy_m,
-        yaw=s.initial.yaw_rad)
-    est = builder.AddSystem(StateEstimator(
-        config=cfg.estimator, controller_model=cm, ground_height=ground,
-        xy=s.initial.xy_m))
-    est.set_name("state_estimator")
-    beh = builder.AddSystem(StandBehavior(
-        config=cfg.stand, foot_poses=feet, pelvis_R=R_pelvis,
-        q_reference=q_nom, ground_height=ground))
-    beh.set_name("stand_behavior")
-    wbc = builder.AddSystem(WholeBodyController(
-        config=cfg, controller_model=cm, q_initial=q_nom))
-    wbc.set_name("wbc")
-    for name in ("joint_position_measured", "joint_velocity_estimated",
-                 "imu_orientation", "imu_angular_velocity"):
-        builder.Connect(station.GetOutputPort(name), est.GetInputPort(name))
-    builder.Connect(beh.GetOutputPort("support_state"),
-                    est.GetInputPort("support_state"))
-    builder.Connect(wbc.GetOutputPort("qdd_optimized"),
-                    est.GetInputPort("qdd_optimized"))
-    builder.Connect(est.GetOutputPort("state_estimated"),
-                    wbc.GetInputPort("state_estimated"))
-    builder.Connect(beh.GetOutputPort("task_references"),
-                    wbc.GetInputPort("task_references"))
-    period = 1.0 / cfg.rate_hz
-    conditioned = ()
-    if cfg.setpoints is not None:
-        conditioned = _add_setpoint_conditioner(builder, station, est, wbc,
-                                                cm, cfg, q_nom)
-    for name in ("joint_position_desired", "joint_velocity_desired",
-                 "joint_torque_feedforward", "joint_stiffness",
-                 "joint_damping"):
-        if name not in conditioned:
-            builder.Connect(wbc.GetOutputPort(name),
-                            station.GetInputPort(name))
-    for port, name in (("solve_status", "log_wbc_status"),
-                       ("wbc_log", "log_wbc"),
-                       ("cop_optimized", "log_wbc_cop")):
-        lg = LogVectorOutput(wbc.GetOutputPort(port), builder, period)
-        lg.set_name(name)
-    lg = LogVectorOutput(beh.GetOutputPort("support_state"), builder, period)
-    lg.set_name("log_support")
-    return {"estimator": est, "behavior": beh, "wbc": wbc}
-
-
-def _add_setpoint_conditioner(builder, station, est, wbc, cm, cfg, q_nom):
-    """WBC torques and accelerations -> eqs. 3.23-3.24 -> station."""
-    from pydrake.systems.primitives import MatrixGain
-
-    from thor_drake.control.setpoints import SetpointConditioner
-
-    cond = builder.AddSystem(SetpointConditioner(
-        period=1.0 / cfg.rate_hz, config=cfg.setpoints,
-        initial_position=q_nom))
-    cond.set_name("setpoint_conditioner")
-    nq, nv = cm.nq, cm.nv
-
-    def pick(rows, size, name):
-        S = np.zeros((len(rows), size))
-        S[np.arange(len(rows)), rows] = 1.0
-        g = builder.AddSystem(MatrixGain(S))
-        g.set_name(name)
-        return g
-
-    qdd = pick(cm.vi, nv, "qdd_joints")
-    builder.Connect(wbc.GetOutputPort("qdd_optimized"), qdd.get_input_port())
-    q_est = pick(cm.qi, nq + nv, "q_joints_estimated")
-    v_est = pick(nq + cm.vi, nq + nv, "v_joints_estimated")
-    for g in (q_est, v_est):
-        builder.Connect(est.GetOutputPort("state_estimated"),
-                        g.get_input_port())
-    builder.Connect(wbc.GetOutputPort("joint_torque_feedforward"),
-                    cond.GetInputPort("joint_torque_optimized"))
-    builder.Connect(qdd.get_output_port(),
-                    cond.GetInputPort("joint_acceleration_optimized"))
-    builder.Connect(q_est.get_output_port(),
-                    cond.GetInputPort("joint_position_estimated"))
-    builder.Connect(v_est.get_output_port(),
-                    cond.GetInputPort("joint_velocity_estimated"))
-    out = ("joint_torque_feedforward", "joint_velocity_desired",
-           "joint_position_desired")
-    for name in out:
-        builder.Connect(cond.GetOutputPort(name), station.GetInputPort(name))
-    return out
 
 
 # ---------------------------------------------------------------------------

@@ -56,40 +56,21 @@ import dataclasses as dc
 import math
 import time
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
 from thor_drake import conventions as cv
 from thor_drake.control import tasks
-from thor_drake.control.setpoints import SetpointConfig
-from thor_drake.control.stand import StandConfig
 from thor_drake.errors import ThorInputError
-from thor_drake.estimation.state_estimator import KalmanEstimator
 
 GRAVITY = 9.81
 SOLVERS = ("osqp", "clarabel", "proxsuite", "quadprog")
 NUM_CONTACTS = 8
 BASIS = 4
-#: Sole-corner contact points in the sole body frame (m); the sole bottom
-#: (``*_sole_frame``) is 0.035 m below the sole body origin (the F/T sensor).
-SOLE_CORNERS = np.array([[-0.09, -0.07, -0.035], [-0.09, 0.07, -0.035],
-                         [0.16, -0.07, -0.035], [0.16, 0.07, -0.035]]).T
-SOLE_DEPTH = 0.035
-#: ``*_sole_frame`` (the sole bottom, swing-foot task point) in the sole
-#: body frame.
-SOLE_FRAME_OFFSET = np.array([0.0, 0.0, -SOLE_DEPTH])
-
-
-def contact_corners(inset_m: float = 0.0) -> np.ndarray:
-    """(3, 4) QP contact points: the sole corners moved ``inset_m`` inwards
-    in x and y (the "virtual toe and heel contacts" of Sec. 3.7)."""
-    c = SOLE_CORNERS.copy()
-    c[0] = np.where(c[0] > 0.035, c[0] - inset_m, c[0] + inset_m)
-    c[1] = np.where(c[1] > 0, c[1] - inset_m, c[1] + inset_m)
-    return c
-#: Sole centre (x, y) in the sole frame: the middle of the corner rectangle.
-SOLE_CENTER_XY = np.array([0.035, 0.0])
+# Sole geometry (re-exported here for the QP's users).
+from thor_drake.model import (SOLE_CENTER_XY, SOLE_CORNERS,  # noqa: E402,F401
+                              SOLE_DEPTH, SOLE_FRAME_OFFSET,
+                              contact_corners)
 
 # Status codes of the ``solve_status`` output.
 STATUS_OK = 0
@@ -188,8 +169,11 @@ class LowLevelGains:
 
 
 @dc.dataclass
-class WholeBodyQp:
-    """The whole-body QP controller with the stand behaviour (Ch. 3).
+class WbcConfig:
+    """The whole-body QP controller (Ch. 3): its rate, solver, weights and
+    gains.  The scenario-level ``!WholeBodyQp`` (thor_drake.control.
+    controller) adds the behaviour, the estimator and the setpoint
+    conditioning.
 
     Attributes:
         rate_hz: controller rate (Hz): 150 on THOR (Sec. 3.6), 200 in the
@@ -237,14 +221,6 @@ class WholeBodyQp:
         weights: task weights (Table 3.1).
         gains: task gains (Table 3.1, Sec. 3.7).
         low_level: damping/stiffness sent to the station.
-        estimator: the state estimator (Sec. 3.6.2).
-        stand: the stand behaviour.
-        setpoints: optional setpoint conditioning on the way to the bus
-            (Sec. 3.6.1: torque notch eq. 3.23, velocity and position
-            setpoints by leaky integration of the optimized accelerations,
-            eq. 3.24).  Unset: the torques go out as optimized, the
-            position setpoint is the estimated position and the velocity
-            setpoint the estimate advanced by half a tick.
     """
     rate_hz: float = 150.0
     solver: str = "quadprog"
@@ -265,12 +241,9 @@ class WholeBodyQp:
     weights: WbcWeights = dc.field(default_factory=WbcWeights)
     gains: WbcGains = dc.field(default_factory=WbcGains)
     low_level: LowLevelGains = dc.field(default_factory=LowLevelGains)
-    estimator: KalmanEstimator = dc.field(default_factory=KalmanEstimator)
-    stand: StandConfig = dc.field(default_factory=StandConfig)
-    setpoints: Optional[SetpointConfig] = None
 
 
-def validate_config(cfg: WholeBodyQp) -> WholeBodyQp:
+def validate_config(cfg: WbcConfig) -> WbcConfig:
     """Range checks (ThorInputError names the field)."""
     def pos(name, v):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -543,7 +516,7 @@ class WbcProblem:
     r = b - Jdot v (eq. 3.17): the cost is sum w (r - J qdd)^2.
     """
 
-    def __init__(self, cfg: WholeBodyQp, cm: ControllerModel):
+    def __init__(self, cfg: WbcConfig, cm: ControllerModel):
         from pydrake.solvers import MathematicalProgram
 
         self.cfg = cfg
@@ -954,7 +927,7 @@ def contact_task_rows(terms: DynamicsTerms, active, weight):
 # ---------------------------------------------------------------------------
 # Joint groups
 # ---------------------------------------------------------------------------
-def joint_task_vectors(cfg: WholeBodyQp):
+def joint_task_vectors(cfg: WbcConfig):
     """Per-joint (weight, kp, kd) of the eq. 3.21 objectives (port order):
     arms, waist and head (Table 3.1); the legs have none (0 weight)."""
     w = np.zeros(cv.NUM_CONTROLLED)
@@ -1016,7 +989,7 @@ class WbcCore:
 
     N_INTEGRALS = 18
 
-    def __init__(self, cfg: WholeBodyQp, cm: ControllerModel = None):
+    def __init__(self, cfg: WbcConfig, cm: ControllerModel = None):
         validate_config(cfg)
         self.cfg = cfg
         self.cm = cm or ControllerModel()
@@ -1059,11 +1032,37 @@ class WbcCore:
         self._w_swing = np.array([W.swing_foot_angular] * 3
                                  + [W.swing_foot_linear] * 3)
         self._zero3 = np.zeros(3)
-        self._contact_sel = {
-            (True, True): (slice(0, 24), np.full(24, W.contact_points)),
-            (True, False): (slice(0, 12), np.full(12, W.contact_points)),
-            (False, True): (slice(12, 24), np.full(12, W.contact_points)),
-            (False, False): (None, None)}
+        self._contact_sel = {}
+
+    def _contact_rows(self, active_corners):
+        """Row indices (into the 24 corner rows) and weights of the active
+        corners; cached per contact pattern (8 bools)."""
+        key = tuple(bool(a) for a in active_corners)
+        sel = self._contact_sel.get(key)
+        if sel is None:
+            idx = np.flatnonzero(np.repeat(np.asarray(key, bool), 3))
+            if idx.size == 0:
+                sel = (None, None)
+            elif idx.size == idx[-1] - idx[0] + 1:
+                # Contiguous: a slice, so the rows are views.
+                sel = (slice(int(idx[0]), int(idx[-1]) + 1),
+                       np.full(idx.size, self.cfg.weights.contact_points))
+            else:
+                sel = (idx, np.full(idx.size,
+                                    self.cfg.weights.contact_points))
+            self._contact_sel[key] = sel
+        return sel
+
+    def contact_upper(self, refs) -> np.ndarray:
+        """(8,) per-corner upper bound on each pyramid coefficient (N):
+        ``refs.contact_upper`` (fractions per corner) if given, else the
+        foot's ``refs.support`` weight for its four corners."""
+        cu = getattr(refs, "contact_upper", None)
+        frac = (np.repeat(np.asarray(refs.support, float), 4) if cu is None
+                else np.asarray(cu, float))
+        upper = np.minimum(np.maximum(frac, 0.0), 1.0) * self.rho_max
+        upper[~(frac > 0.0)] = 0.0
+        return upper
 
     def task_rows(self, terms: DynamicsTerms, refs, integrals):
         """Builds the eq. 3.17 rows; returns (rows, new integrals, dcm
@@ -1104,9 +1103,10 @@ class WbcCore:
                                 ki)
         rows.append((self._J_pelvis, wd, self._w_pelvis))
         # Feet: contact corners (active) or swing-foot task.
-        sup = refs.support
-        active = (bool(sup[0] > 0.0), bool(sup[1] > 0.0))
-        sel, w_c = self._contact_sel[active]
+        upper = self.contact_upper(refs)
+        act = upper > 0.0
+        active = (bool(act[0:4].any()), bool(act[4:8].any()))
+        sel, w_c = self._contact_rows(act)
         if sel is not None:
             # Contact-point accelerations = 0 (Table 3.1: K = B = 0):
             # r = 0 - Jdot v (contact_task_rows).
@@ -1132,7 +1132,7 @@ class WbcCore:
             rows.append((terms.J_foot[k], b - terms.Jdot_v_foot[k],
                          self._w_swing))
         log = np.concatenate([refs.dcm, dcm, vrp])
-        return rows, I, log, hdot_d
+        return rows, I, log, hdot_d, upper
 
     def tick(self, x, refs, integrals, last_tau) -> TickResult:
         """One control tick at the estimated state ``x`` (controller
@@ -1150,12 +1150,10 @@ class WbcCore:
         if not np.all(np.isfinite(x)):
             return fallback(STATUS_BAD_STATE)
         terms = self.cm.terms(x)
-        rows, integ, dlog, hdot_d = self.task_rows(terms, refs, integrals)
-        sup = np.asarray(refs.support, float)
-        upper = np.minimum(np.maximum(sup, 0.0), 1.0) * self.rho_max
-        upper[~(sup > 0.0)] = 0.0
+        rows, integ, dlog, hdot_d, upper = self.task_rows(terms, refs,
+                                                          integrals)
         # Per corner (4 per foot); WbcProblem.update repeats per basis.
-        self.qp.update(terms, rows, np.repeat(upper, 4))
+        self.qp.update(terms, rows, upper)
         sol = self.qp.solve()
         log = np.concatenate([dlog, np.zeros(2), terms.com,
                               [refs.omega]])
@@ -1221,7 +1219,7 @@ class WholeBodyController(LeafSystem):
     through: the estimator can read ``qdd_optimized`` without a loop.
     """
 
-    def __init__(self, *, config: WholeBodyQp, controller_model=None,
+    def __init__(self, *, config: WbcConfig, controller_model=None,
                  q_initial=None):
         super().__init__()
         from thor_drake.control.tasks import TaskReferences

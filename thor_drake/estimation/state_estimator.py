@@ -157,7 +157,7 @@ class StateEstimator(LeafSystem):
     def __init__(self, *, config: KalmanEstimator, controller_model,
                  ground_height: float = 0.0, xy=(0.0, 0.0)):
         super().__init__()
-        from thor_drake.control.wbc import SOLE_CORNERS
+        from thor_drake.model import SOLE_CORNERS
 
         self._cfg = config
         self._cm = controller_model

@@ -178,8 +178,9 @@ class DcmTrajectory:
 
     ``dcm``, ``dcm_dot`` and ``vrp`` are the final reference (MPC over the
     first ``mpc_steps`` steps, reverse-time plan after it);
-    ``dcm_reverse``, ``dcm_dot_reverse`` and ``vrp_nominal`` are the
-    reverse-time plan alone.  ``com``/``com_dot`` come from forward
+    ``dcm_reverse``, ``dcm_dot_reverse``, ``vrp_nominal`` and
+    ``ecmp_nominal`` are the reverse-time plan alone; ``ecmp`` is the
+    final VRP through eq. 4.11 (the nominal eCMP after the MPC window).  ``com``/``com_dot`` come from forward
     integration of eq. 4.7; ``com_height_nominal`` (K x 3: z, zd, zdd) is
     the planned height.
     """
@@ -199,6 +200,7 @@ class DcmTrajectory:
     dcm_dot_reverse: np.ndarray
     mpc_steps: int
     dt: float
+    ecmp_nominal: np.ndarray | None = None
     gravity: float = GRAVITY
     mass_kg: float = THOR_MASS_KG
     constant_omega: bool = False
@@ -379,11 +381,16 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     com = forward_rk2_com(omega, dcm, h, x0)
     com_dot = omega[:, None] * (dcm - com)                 # (eq. 4.7)
 
+    # Inside the MPC window the stored eCMP is the MPC's VRP through
+    # eq. 4.11, so that eCMP, VRP and DCM of the plan agree everywhere.
+    ecmp_out = vrp_out.copy()
+    ecmp_out[:, 2] -= g / lam                              # (eq. 4.11)
     return DcmTrajectory(
-        t=t, ecmp=ecmp, vrp=vrp_out, omega=omega, omega_dot=omega_dot,
+        t=t, ecmp=ecmp_out, vrp=vrp_out, omega=omega, omega_dot=omega_dot,
         dcm=dcm, dcm_dot=dcm_dot, com=com, com_dot=com_dot, alpha=alpha,
         com_height_nominal=np.stack([z, zd, zdd], axis=1), vrp_nominal=vrp,
         dcm_reverse=xi_rev, dcm_dot_reverse=xi_dot_rev, mpc_steps=N, dt=h,
+        ecmp_nominal=ecmp,
         gravity=g, mass_kg=cfg.mass_kg, constant_omega=cfg.constant_omega)
 
 

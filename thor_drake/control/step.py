@@ -1,0 +1,611 @@
+"""The step behaviour (Sec. 3.5.2, Fig. 3.4): walking a footstep plan.
+
+States (the Fig. 3.4 state machine, updated at the controller rate):
+
+``standing``
+    Before ``start_time_s``: the DCM reference above the centre of the two
+    soles, as in the stand behaviour.
+``double`` (double support of step i)
+    The DCM follows the time-varying DCM plan (Ch. 4) towards the stance
+    foot; over the last ``unload_s`` of the phase the swing foot's contact
+    weight ramps 1 -> 0 (its contact forces are capped, as in the stand
+    behaviour's unloading), so the load moves to the stance foot without a
+    jump.  A foot that has just landed ramps its weight up over ``load_s``.
+``single`` (swing of step i)
+    The swing foot follows :class:`~thor_drake.control.swing.SwingTrajectory`
+    from its lift-off pose to the planned foothold; the stance foot carries
+    the robot.  Touchdown comes from the swing sole's F/T wrench as the bus
+    delivers it (:class:`~thor_drake.control.swing.TouchdownDetector`); an
+    early touchdown ends the swing at once and shifts the schedule; a late
+    one keeps the foot descending at the touchdown speed until contact or
+    ``late_touchdown_limit_m`` below the foothold, where the behaviour
+    reports it and goes to ``safe``.
+touchdown -> ``double`` of step i + 1
+    The landed foot's pose is taken from the estimated state (the state
+    estimator latches its contact points at the same time), and the DCM
+    plan is recomputed from the estimated DCM over the next
+    ``preview_steps`` steps from the footholds actually reached.
+``final``
+    After the last touchdown the DCM moves (minimum jerk, over the plan's
+    ``final_double_support_s``) to the centre of the final stance at the
+    plan's CoM height, then stays there: standing.
+``safe``
+    A failed step (late touchdown beyond the limit, or a plan error at a
+    replan): the DCM moves over the stance sole centre and the swing foot
+    holds where it is; the walk is over.
+
+The footstep plan is the YAML of ``thor-drake dcm-plan``
+(:mod:`thor_drake.planning.footsteps`), given in the robot's start frame
+(x forward from the start pose, z up from the ground under it).  Its
+initial feet must match the robot's start stance within
+``plan_match_tolerance_m``; the DCM plan starts from the actual stance.
+
+Everything the behaviour computes is a function of its state and the time,
+so its outputs feed the whole-body controller and the estimator without an
+algebraic loop; its transitions act on the tick after they are detected.
+"""
+
+
+import copy
+import dataclasses as dc
+import math
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from thor_drake import conventions as cv
+from thor_drake import model
+from thor_drake.control import tasks
+from thor_drake.control.swing import SwingTrajectory, TouchdownDetector
+from thor_drake.errors import ThorInputError
+from thor_drake.planning import dcm as dcm_mod
+from thor_drake.planning.footsteps import (SOLE_HALF_WIDTH_M, SOLE_HEEL_X_M,
+                                           SOLE_TOE_X_M, FootstepPlan,
+                                           sole_center, stance_center)
+
+GRAVITY = 9.81
+MODES = ("standing", "double", "single", "final", "safe")
+
+
+@dc.dataclass
+class Walk:
+    """The step behaviour (``behavior: !Walk {plan: ...}``).
+
+    Attributes:
+        plan: footstep plan file (the YAML of ``thor-drake dcm-plan``; in a
+            scenario file, relative to that file; on the command line,
+            relative to the current directory).
+        start_time_s: the first step's double support starts here (s); the
+            robot stands before (1 s lets the landing settle).
+        preview_steps: steps the DCM plan previews at each replan (Sec.
+            4.6 uses 3); 0 plans over the rest of the plan.
+        unload_s: the swing foot's weight ramps to zero over this last part
+            of each double support (s).
+        load_s: a landed foot's weight ramps to one over this (s).
+        touchdown_speed_m_s: the swing reference's descent speed at the
+            planned touchdown and after it (m/s): 0.075, inside the
+            0.05-0.1 m/s of soft-landing walking controllers.
+        touchdown_force_low_n: normal force of the swing sole's F/T sensor,
+            less its value in the air, above which contact counts when the
+            CoP is inside the sole (N).  20 N is 20x the sensor noise (1 N
+            RMS) and 3% of THOR's weight: the compliant swing task (Table
+            3.1 gains) presses a landed foot into the ground slowly, so a
+            high threshold would add latency.
+        touchdown_force_high_n: normal force above which contact counts
+            without the CoP check (N).
+        touchdown_filter_ticks: consecutive controller ticks the contact
+            condition must hold (a glitch filter; 2 ticks = 13 ms at 150 Hz).
+        touchdown_min_swing_fraction: contact is ignored before this
+            fraction of the planned swing (lift-off transients).
+        late_touchdown_limit_m: a late swing keeps descending at most this
+            far below the planned foothold (m); reaching it ends the walk
+            (mode ``safe``).
+        touchdown_depth_m: the swing reference reaches this depth below
+            the planned foothold at the planned touchdown (m), so a foot
+            that tracks it touches the ground shortly before and presses
+            into it by the planned time (the compliant swing task builds
+            force only from position error).
+        swing_xy_fraction: the swing's horizontal motion and yaw finish at
+            this fraction of the swing, so the foot comes down vertically.
+        touchdown_on_time_s: a touchdown within this of the planned time is
+            on time; earlier is early, later is late (s).  The swing aims
+            ``touchdown_depth_m`` below the foothold, so a foot on flat
+            ground meets it some 30 ms early.
+        plan_match_tolerance_m: largest distance between a plan's initial
+            foot and the robot's start foot (m).
+        mpc_window_s: the DCM planner's MPC window (s), Sec. 4.5.3.
+    """
+    plan: str = ""
+    start_time_s: float = 1.0
+    preview_steps: int = 0
+    unload_s: float = 0.3
+    load_s: float = 0.1
+    touchdown_speed_m_s: float = 0.075
+    touchdown_force_low_n: float = 20.0
+    touchdown_force_high_n: float = 80.0
+    touchdown_filter_ticks: int = 2
+    touchdown_min_swing_fraction: float = 0.5
+    late_touchdown_limit_m: float = 0.05
+    touchdown_depth_m: float = 0.01
+    swing_xy_fraction: float = 0.8
+    touchdown_on_time_s: float = 0.1
+    plan_match_tolerance_m: float = 0.03
+    mpc_window_s: float = 0.5
+
+
+def validate_walk(w: Walk) -> Walk:
+    """Range checks; loads the plan (its errors name the file)."""
+    def bad(key, rule, value):
+        raise ThorInputError(f"controller.behavior.{key} must be {rule}, "
+                             f"got {value!r}")
+    if not w.plan:
+        raise ThorInputError("controller.behavior.plan: a !Walk needs a "
+                             "footstep plan file (e.g. plans/walk.yaml)")
+    for key in ("start_time_s", "unload_s", "load_s",
+                "late_touchdown_limit_m", "touchdown_depth_m",
+                "mpc_window_s"):
+        v = getattr(w, key)
+        if not (math.isfinite(v) and v >= 0):
+            bad(key, ">= 0", v)
+    for key in ("touchdown_speed_m_s", "touchdown_force_low_n",
+                "touchdown_on_time_s",
+                "touchdown_force_high_n", "plan_match_tolerance_m"):
+        v = getattr(w, key)
+        if not (math.isfinite(v) and v > 0):
+            bad(key, "> 0", v)
+    if w.touchdown_force_high_n < w.touchdown_force_low_n:
+        bad("touchdown_force_high_n", ">= touchdown_force_low_n",
+            w.touchdown_force_high_n)
+    if not 1 <= w.touchdown_filter_ticks <= 20:
+        bad("touchdown_filter_ticks", "in [1, 20]", w.touchdown_filter_ticks)
+    if not 0.0 <= w.touchdown_min_swing_fraction < 1.0:
+        bad("touchdown_min_swing_fraction", "in [0, 1)",
+            w.touchdown_min_swing_fraction)
+    if not 0.1 <= w.swing_xy_fraction <= 1.0:
+        bad("swing_xy_fraction", "in [0.1, 1]", w.swing_xy_fraction)
+    if w.preview_steps < 0:
+        bad("preview_steps", ">= 0", w.preview_steps)
+    return w
+
+
+def load_walk_plan(w: Walk) -> FootstepPlan:
+    return FootstepPlan.load(Path(w.plan))
+
+
+def _rz(yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _yaw_of(R):
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+def transform_plan(plan: FootstepPlan, xy, yaw, ground) -> FootstepPlan:
+    """The plan (start frame) in world coordinates."""
+    R = _rz(yaw)[0:2, 0:2]
+    off = np.asarray(xy, float)
+
+    def tf(pose):
+        p = np.asarray(pose, float)
+        q = np.empty(4)
+        q[0:2] = R @ p[0:2] + off
+        q[2] = p[2] + ground
+        q[3] = p[3] + yaw
+        return q
+    steps = tuple(dc.replace(s, pose=tf(s.pose)) for s in plan.steps)
+    com = None
+    if plan.initial_com is not None:
+        c = np.asarray(plan.initial_com, float)
+        com = np.concatenate([R @ c[0:2] + off, [c[2] + ground]])
+    return dc.replace(plan, initial_left_foot=tf(plan.initial_left_foot),
+                      initial_right_foot=tf(plan.initial_right_foot),
+                      steps=steps, initial_com=com)
+
+
+def sub_plan(plan: FootstepPlan, first: int, feet, count: int = 0
+             ) -> FootstepPlan:
+    """Steps ``first`` .. (``first + count``, or the end) of ``plan`` from
+    the stance ``feet`` (2 x [x, y, z, yaw], left, right), re-timed so that
+    step ``first`` starts at 0 (gaps between steps are kept)."""
+    steps = plan.steps[first:]
+    if count > 0:
+        steps = steps[:count]
+    last_of_plan = first + len(steps) == len(plan.steps)
+    t_shift = steps[0].start_s
+    new = tuple(dc.replace(s, start_s=s.start_s - t_shift) for s in steps)
+    final_ds = (plan.final_double_support_s if last_of_plan
+                else plan.steps[first + len(steps)].double_support_s)
+    return dc.replace(plan, initial_left_foot=np.asarray(feet[0], float),
+                      initial_right_foot=np.asarray(feet[1], float),
+                      steps=new, final_double_support_s=final_ds,
+                      initial_com=None,
+                      initial_com_velocity=np.zeros(3))
+
+
+class WalkState:
+    """The behaviour's abstract state.  The DCM trajectory and the swing
+    trajectory are never mutated once made, so copies share them."""
+
+    def __init__(self, feet):
+        self.mode = "standing"
+        self.step = 0              # index into the full plan
+        self.feet = np.array(feet, float)   # (2, 4) footholds, world
+        self.traj = None           # DcmTrajectory (sub-plan time)
+        self.sub = None            # the sub-plan
+        self.t0 = 0.0              # absolute time of sub-plan time 0
+        self.swing = None          # SwingTrajectory
+        self.swing_foot = -1
+        self.td_count = 0
+        self.base = np.zeros(6)    # swing sole wrench in the air
+        self.base_n = 0
+        self.t_land = -1.0
+        self.land_foot = -1
+        self.hold = None           # (t0, t1, dcm0, dcm1) min-jerk hold
+        self.hold_foot = None      # swing foot position held in "safe"
+        self.log = ()              # per-step dicts
+        self.replans = 0
+        self.events = ()           # (time, text) of notable events
+
+    def __deepcopy__(self, memo):
+        new = copy.copy(self)
+        new.feet = self.feet.copy()
+        return new
+
+
+class StepBehavior(LeafSystem):
+    """Walks a footstep plan (module docstring).
+
+    .. pydrake_system::
+
+        name: StepBehavior
+        input_ports:
+        - state_estimated     (73, controller model [q; v])
+        - foot_wrench_left    (6, [torque; force] at the F/T sensor)
+        - foot_wrench_right   (6)
+        output_ports:
+        - task_references   (abstract TaskReferences)
+        - support_state     (2, contact weights [left, right])
+        - dcm_reference     (3)
+        - ecmp_reference    (3, the plan's eCMP: the CoP reference)
+        - walk_status       (3: [mode index in MODES, step, replans])
+    """
+
+    def __init__(self, *, config: Walk, plan: FootstepPlan,
+                 controller_model, q_reference, period: float,
+                 start_xy=(0.0, 0.0), start_yaw=0.0, ground_height=0.0):
+        super().__init__()
+        validate_walk(config)
+        self._cfg = cfg = config
+        self._cm = cm = controller_model
+        self._ctx = cm.plant.CreateDefaultContext()
+        self._q = np.asarray(q_reference, float)
+        self._period = float(period)
+        self._ground = float(ground_height)
+        feet, R_pelvis = model.initial_foot_poses(
+            cm, self._q, ground_height=ground_height, xy=start_xy,
+            yaw=start_yaw)
+        self._pelvis_R0 = _rz(-start_yaw) @ R_pelvis   # yaw removed
+        actual = np.array([np.concatenate([p, [_yaw_of(R)]])
+                           for R, p in feet])
+        world = transform_plan(plan, start_xy, start_yaw, ground_height)
+        for k, (name, pose) in enumerate(
+                (("left_foot", world.initial_left_foot),
+                 ("right_foot", world.initial_right_foot))):
+            err = float(np.linalg.norm(pose[0:2] - actual[k, 0:2]))
+            if err > cfg.plan_match_tolerance_m:
+                raise ThorInputError(
+                    f"{plan.source}: initial.{name} "
+                    f"{np.round(np.asarray(plan.initial_left_foot if k == 0 else plan.initial_right_foot), 3).tolist()} "
+                    f"is {err:.3f} m from the robot's start foot "
+                    f"(start frame {np.round(actual[k, 0:2] - np.asarray(start_xy), 3).tolist()}); "
+                    f"tolerance controller.behavior.plan_match_tolerance_m "
+                    f"= {cfg.plan_match_tolerance_m} m")
+        self.plan = dc.replace(world, initial_left_foot=actual[0],
+                               initial_right_foot=actual[1])
+        self._planner = dcm_mod.DcmPlannerConfig(
+            mpc_window_s=cfg.mpc_window_s)
+        # Reject an infeasible plan before the simulation.
+        self._nominal = dcm_mod.plan_dcm(self.plan, self._planner)
+        self._omega0 = math.sqrt(GRAVITY / self.plan.com_height_m)
+        self._detector = TouchdownDetector(
+            force_low_n=cfg.touchdown_force_low_n,
+            force_high_n=cfg.touchdown_force_high_n,
+            filter_ticks=cfg.touchdown_filter_ticks,
+            min_swing_fraction=cfg.touchdown_min_swing_fraction,
+            sole_x=(SOLE_HEEL_X_M, SOLE_TOE_X_M), sole_y=SOLE_HALF_WIDTH_M,
+            depth=model.SOLE_DEPTH)
+        nx = cm.nq + cm.nv
+        self._x_in = self.DeclareVectorInputPort("state_estimated", nx)
+        self._w_in = [self.DeclareVectorInputPort(f"foot_wrench_{f}", 6)
+                      for f in cv.FEET]
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make(WalkState(actual)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0,
+                                                    self._update)
+        self.DeclareAbstractOutputPort(
+            "task_references",
+            lambda: AbstractValue.Make(self._references(
+                WalkState(actual), 0.0)),
+            self._calc_refs,
+            prerequisites_of_calc={self.all_state_ticket(),
+                                   self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "support_state", 2, self._calc_support,
+            prerequisites_of_calc={self.all_state_ticket(),
+                                   self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "dcm_reference", 3,
+            lambda c, o: o.SetFromVector(self._dcm_ref(
+                self._get(c), c.get_time())[0]),
+            prerequisites_of_calc={self.all_state_ticket(),
+                                   self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "ecmp_reference", 3,
+            lambda c, o: o.SetFromVector(self._ecmp_ref(
+                self._get(c), c.get_time())),
+            prerequisites_of_calc={self.all_state_ticket(),
+                                   self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "walk_status", 3, self._calc_status,
+            prerequisites_of_calc={self.all_state_ticket()})
+
+    # -- state access -----------------------------------------------------
+    def _get(self, context) -> WalkState:
+        return context.get_abstract_state(int(self._state)).get_value()
+
+    def walk_state(self, root_context) -> WalkState:
+        """The behaviour's state in the diagram's ``root_context``."""
+        return self._get(self.GetMyContextFromRoot(root_context))
+
+    # -- estimated quantities ------------------------------------------------
+    def _estimate(self, x):
+        p, ctx = self._cm.plant, self._ctx
+        p.SetPositionsAndVelocities(ctx, x)
+        com = p.CalcCenterOfMassPositionInWorld(ctx)
+        comd = p.CalcCenterOfMassTranslationalVelocityInWorld(ctx)
+        soles = []
+        for k in range(2):
+            X = self._cm.sole_frame[k].CalcPoseInWorld(ctx)
+            soles.append(np.concatenate([X.translation(),
+                                         [_yaw_of(X.rotation().matrix())]]))
+        return com, comd, np.array(soles)
+
+    # -- the state machine ------------------------------------------------
+    def _replan(self, st: WalkState, t: float, x) -> None:
+        """A new DCM plan from the estimated DCM over the coming steps."""
+        com, comd, _ = self._estimate(x)
+        st.sub = sub_plan(self.plan, st.step, st.feet,
+                          self._cfg.preview_steps)
+        om = self._omega_at(st, t)
+        xi = com + comd / om
+        try:
+            st.traj = dcm_mod.plan_dcm(st.sub, self._planner,
+                                       initial_dcm=xi, initial_com=com,
+                                       initial_com_velocity=comd)
+        except ThorInputError as e:
+            st.traj = None
+            self._go_safe(st, t, f"replan failed: {e}")
+            return
+        st.t0 = t
+        st.replans += 1
+
+    def _omega_at(self, st, t):
+        if st.traj is None:
+            return self._omega0
+        return st.traj.sample(t - st.t0)["omega"]
+
+    def _go_safe(self, st, t, reason):
+        stance = 1 - st.swing_foot if st.mode == "single" else None
+        dcm0 = self._dcm_ref(st, t)[0]
+        if stance is None:
+            target = stance_center(st.feet[0], st.feet[1])
+        else:
+            target = sole_center(st.feet[stance])
+        target = np.array([target[0], target[1], 0.0])
+        target[2] = self._ground + self.plan.com_height_m
+        if st.swing is not None and st.mode == "single":
+            p = st.swing(t)
+            st.hold_foot = (p[0], p[3])
+        st.hold = (t, t + 1.0, dcm0, target)
+        st.mode = "safe"
+        st.events = st.events + ((t, reason),)
+
+    def _update(self, context, state):
+        st = copy.deepcopy(self._get(context))
+        t = context.get_time()
+        x = self._x_in.Eval(context)
+        cfg = self._cfg
+        if not np.all(np.isfinite(x)):
+            state.get_mutable_abstract_state(int(self._state)).set_value(st)
+            return
+        if st.mode == "standing" and t >= cfg.start_time_s - 1e-9:
+            st.mode = "double"
+            self._replan(st, t, x)
+        elif st.mode == "double":
+            s0 = st.sub.steps[0]
+            if t - st.t0 >= s0.start_s + s0.double_support_s - 1e-9:
+                self._lift_off(st, t)
+        elif st.mode == "single":
+            sw = st.swing
+            k = st.swing_foot
+            frac = (t - sw.t0) / max(sw.t1 - sw.t0, 1e-9)
+            wrench = np.asarray(self._w_in[k].Eval(context), float)
+            if frac < cfg.touchdown_min_swing_fraction:
+                if np.all(np.isfinite(wrench)):
+                    # The sole in the air: its own load on the sensor.
+                    n = st.base_n
+                    st.base = (n * st.base + wrench) / (n + 1)
+                    st.base_n = n + 1
+            st.td_count, hit = self._detector.step(
+                st.td_count, wrench, frac, st.base)
+            if hit:
+                self._touchdown(st, t, x)
+            elif t > sw.t_limit:
+                st.log = st.log + (self._log_entry(st, t, None, "late"),)
+                self._go_safe(st, t, f"step {st.step}: no touchdown "
+                              f"{cfg.late_touchdown_limit_m} m below the "
+                              "planned foothold")
+        state.get_mutable_abstract_state(int(self._state)).set_value(st)
+
+    def _lift_off(self, st, t):
+        step = self.plan.steps[st.step]
+        k = cv.FEET.index(step.foot)
+        s0 = st.sub.steps[0]
+        t1 = st.t0 + s0.start_s + s0.duration_s
+        p0 = st.feet[k]
+        st.swing = SwingTrajectory(
+            t0=t, t1=t1, p0=p0[0:3].copy(), p1=step.pose[0:3].copy(),
+            yaw0=float(p0[3]), yaw1=float(step.pose[3]),
+            apex_m=step.swing_apex_m,
+            touchdown_speed=self._cfg.touchdown_speed_m_s,
+            late_limit_m=self._cfg.late_touchdown_limit_m,
+            xy_fraction=self._cfg.swing_xy_fraction,
+            depth_m=self._cfg.touchdown_depth_m)
+        st.swing_foot = k
+        st.td_count = 0
+        st.base = np.zeros(6)
+        st.base_n = 0
+        st.mode = "single"
+
+    def _log_entry(self, st, t, landed, kind):
+        step = self.plan.steps[st.step]
+        e = {"index": st.step, "foot": step.foot,
+             "lift_off_s": float(st.swing.t0),
+             "planned_touchdown_s": float(st.swing.t1),
+             "touchdown_s": None if landed is None else float(t),
+             "planned_foothold": [float(v) for v in step.pose],
+             "kind": kind}
+        if landed is not None:
+            e["foothold"] = [float(v) for v in landed]
+            e["foothold_error_m"] = float(np.linalg.norm(
+                landed[0:2] - step.pose[0:2]))
+        return e
+
+    def _touchdown(self, st, t, x):
+        k = st.swing_foot
+        _, _, soles = self._estimate(x)
+        landed = soles[k].copy()
+        dt = t - st.swing.t1
+        tol = self._cfg.touchdown_on_time_s
+        kind = "early" if dt < -tol else "late" if dt > tol else "on_time"
+        st.log = st.log + (self._log_entry(st, t, landed, kind),)
+        st.feet[k] = landed
+        st.t_land, st.land_foot = t, k
+        st.step += 1
+        st.swing = None
+        st.swing_foot = -1
+        if st.step < len(self.plan.steps):
+            st.mode = "double"
+            self._replan(st, t, x)
+        else:
+            dcm0 = self._dcm_ref(st, t)[0]
+            c = stance_center(st.feet[0], st.feet[1])
+            target = np.array([c[0], c[1], 0.5 * (st.feet[0][2]
+                                                  + st.feet[1][2])
+                               + self.plan.com_height_m])
+            T = max(self.plan.final_double_support_s, 0.2)
+            st.hold = (t, t + T, dcm0, target)
+            st.mode = "final"
+
+    # -- references ---------------------------------------------------------
+    def _dcm_ref(self, st: WalkState, t: float):
+        """(dcm, dcm_dot, omega, omega_dot) at t."""
+        if st.mode == "standing" or (st.traj is None and st.hold is None):
+            c = stance_center(st.feet[0], st.feet[1])
+            z = 0.5 * (st.feet[0][2] + st.feet[1][2]) \
+                + self.plan.com_height_m
+            return np.array([c[0], c[1], z]), np.zeros(3), self._omega0, 0.0
+        if st.mode in ("final", "safe"):
+            t0, t1, a, b = st.hold
+            p, v, _ = tasks.min_jerk(t, t0, t1, a, b)
+            return np.asarray(p), np.asarray(v), self._omega0, 0.0
+        tau = t - st.t0
+        frozen = False
+        if st.mode == "single":
+            s0 = st.sub.steps[0]
+            t_end = s0.start_s + s0.duration_s
+            if tau > t_end:
+                tau, frozen = t_end, True
+        r = st.traj.sample(tau)
+        v = np.zeros(3) if frozen else r["dcm_dot"]
+        return r["dcm"], v, r["omega"], 0.0 if frozen else r["omega_dot"]
+
+    def _ecmp_ref(self, st: WalkState, t: float):
+        if st.traj is None or st.mode not in ("double", "single"):
+            dcm = self._dcm_ref(st, t)[0]
+            return np.array([dcm[0], dcm[1], dcm[2]
+                             - self.plan.com_height_m])
+        tau = t - st.t0
+        if st.mode == "single":
+            s0 = st.sub.steps[0]
+            tau = min(tau, s0.start_s + s0.duration_s)
+        return st.traj.sample(tau)["ecmp"]
+
+    def support(self, st: WalkState, t: float) -> np.ndarray:
+        w = np.ones(2)
+        cfg = self._cfg
+        if st.mode == "double":
+            s0 = st.sub.steps[0]
+            k = cv.FEET.index(s0.foot)
+            t_lift = st.t0 + s0.start_s + s0.double_support_s
+            if cfg.unload_s > 0 and t > t_lift - cfg.unload_s:
+                w[k] = max((t_lift - t) / cfg.unload_s, 0.0)
+        elif st.mode == "single" or (st.mode == "safe"
+                                     and st.hold_foot is not None):
+            k = st.swing_foot if st.mode == "single" else \
+                self._safe_swing(st)
+            w[k] = 0.0
+        if st.land_foot >= 0 and cfg.load_s > 0 and w[st.land_foot] > 0:
+            ramp = (t - st.t_land) / cfg.load_s
+            if ramp < 1.0:
+                w[st.land_foot] = min(w[st.land_foot], max(ramp, 0.05))
+        return w
+
+    def _safe_swing(self, st):
+        return st.swing_foot if st.swing_foot >= 0 else 0
+
+    def _calc_support(self, context, output):
+        output.SetFromVector(self.support(self._get(context),
+                                          context.get_time()))
+
+    def _calc_status(self, context, output):
+        st = self._get(context)
+        output.SetFromVector([MODES.index(st.mode), st.step, st.replans])
+
+    def _calc_refs(self, context, output):
+        output.set_value(self._references(self._get(context),
+                                          context.get_time()))
+
+    def _references(self, st: WalkState, t: float) -> tasks.TaskReferences:
+        dcm, dcm_dot, om, omd = self._dcm_ref(st, t)
+        fp = st.feet[:, 0:3].copy()
+        fv = np.zeros((2, 3))
+        fa = np.zeros((2, 3))
+        yaws = st.feet[:, 3].copy()
+        fw = np.zeros((2, 3))
+        fwd = np.zeros((2, 3))
+        if st.mode == "single" and st.swing is not None:
+            k = st.swing_foot
+            p, v, a, y, yd, ydd = st.swing(t)
+            fp[k], fv[k], fa[k] = p, v, a
+            yaws[k] = y
+            fw[k, 2], fwd[k, 2] = yd, ydd
+        elif st.mode == "safe" and st.hold_foot is not None:
+            k = self._safe_swing(st)
+            fp[k] = st.hold_foot[0]
+            yaws[k] = st.hold_foot[1]
+        dyaw = math.atan2(math.sin(yaws[1] - yaws[0]),
+                          math.cos(yaws[1] - yaws[0]))
+        pelvis_yaw = yaws[0] + 0.5 * dyaw
+        n = cv.NUM_CONTROLLED
+        z3 = np.zeros(3)
+        return tasks.TaskReferences(
+            support=self.support(st, t), dcm=dcm, dcm_dot=dcm_dot,
+            omega=om, omega_dot=omd, foot_p=fp, foot_v=fv, foot_a=fa,
+            foot_R=np.array([_rz(y) for y in yaws]), foot_w=fw,
+            foot_wd=fwd, pelvis_R=_rz(pelvis_yaw) @ self._pelvis_R0,
+            pelvis_w=z3, pelvis_wd=z3, q=self._q, qd=np.zeros(n),
+            qdd=np.zeros(n))
