@@ -111,9 +111,19 @@ def add_instrumentation(builder, station, info: StationInfo,
     for f in cv.FEET:
         loggers[f"wrench_{f}"] = LogVectorOutput(
             station.GetOutputPort(f"foot_wrench_{f}"), builder, period)
+    if _walks(scenario):
+        # True foot contact at the plant rate: touchdown latency.
+        loggers["contact_fine"] = LogVectorOutput(
+            monitor.get_output_port(), builder, scenario.plant.time_step)
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     return loggers
+
+
+def _walks(scenario) -> bool:
+    from thor_drake.control.step import Walk
+
+    return isinstance(getattr(scenario.controller, "behavior", None), Walk)
 
 
 def add_meshcat(builder, station, scenario: Scenario, meshcat):

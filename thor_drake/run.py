@@ -67,6 +67,9 @@ def compute_metrics(built, root_context, wall_time_s: float) -> dict:
     from thor_drake.control.stand import controller_metrics
 
     metrics.update(controller_metrics(built, root_context))
+    from thor_drake.control.walk_metrics import walk_metrics
+
+    metrics.update(walk_metrics(built, root_context))
     torque = built.loggers["torque"].FindLog(root_context).data()
     if torque.size:
         limit = built.info.joint_map.effort

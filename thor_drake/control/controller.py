@@ -147,6 +147,10 @@ def add_whole_body_controller(builder, station, info, scenario):
         for port in ("ecmp_reference", "walk_status"):
             lg = LogVectorOutput(beh.GetOutputPort(port), builder, period)
             lg.set_name(f"log_{port}")
+        for port, name in (("joint_torque_feedforward", "log_wbc_tau"),
+                           ("contact_forces_optimized", "log_wbc_forces")):
+            lg = LogVectorOutput(wbc.GetOutputPort(port), builder, period)
+            lg.set_name(name)
     return {"estimator": est, "behavior": beh, "wbc": wbc}
 
 

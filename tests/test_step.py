@@ -1,0 +1,159 @@
+"""The step behaviour (control/step.py) on its own: the Fig. 3.4 state
+machine driven by fixed estimator and F/T inputs."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from thor_drake import model
+from thor_drake.control import step as mut
+from thor_drake.control.wbc import ControllerModel
+from thor_drake.errors import ThorInputError
+from thor_drake.planning.footsteps import FootstepPlan
+
+ROOT = Path(__file__).resolve().parent.parent
+PLAN = ROOT / "diagrams" / "plans" / "walk_cement.yaml"
+PERIOD = 1.0 / 150.0
+
+
+@pytest.fixture(scope="module")
+def cm():
+    return ControllerModel()
+
+
+def _two_steps():
+    plan = FootstepPlan.load(PLAN)
+    import dataclasses
+
+    return dataclasses.replace(plan, steps=plan.steps[:2])
+
+
+def _behavior(cm, plan=None, **kw):
+    cfg = mut.Walk(plan=str(PLAN), **kw)
+    q = model.nominal_joint_positions()
+    beh = mut.StepBehavior(config=cfg, plan=plan or _two_steps(),
+                           controller_model=cm, q_reference=q,
+                           period=PERIOD)
+    ctx = beh.CreateDefaultContext()
+    beh.GetInputPort("state_estimated").FixValue(ctx, cm.default_state(q))
+    return beh, ctx
+
+
+def _load(beh, ctx, left, right):
+    for name, fz in (("foot_wrench_left", left),
+                     ("foot_wrench_right", right)):
+        beh.GetInputPort(name).FixValue(
+            ctx, np.array([0.0, -0.035 * fz, 0.0, 0.0, 0.0, fz]))
+
+
+def test_state_machine_walks_two_steps_with_early_touchdowns(cm):
+    """standing -> double -> single (the swing foot unloaded, its swing
+    reference lifted) -> touchdown as soon as the swing sole reports load
+    after half the swing (early: the schedule shifts) -> ... -> final."""
+    beh, ctx = _behavior(cm)
+    sim = Simulator(beh, ctx)
+    _load(beh, ctx, 300.0, 300.0)
+    sim.AdvanceTo(0.5)
+    assert beh._get(ctx).mode == "standing"
+    sim.AdvanceTo(1.1)
+    st = beh._get(ctx)
+    assert st.mode == "double" and st.replans == 1
+    s0 = st.sub.steps[0]
+    t_lift = st.t0 + s0.start_s + s0.double_support_s
+    # Unloading ramp: the swing (left) weight falls to 0 at lift-off.
+    w = beh.GetOutputPort("support_state").Eval(ctx)
+    assert w[0] == pytest.approx(1.0)
+    sim.AdvanceTo(t_lift - 0.5 * beh._cfg.unload_s)
+    w = beh.GetOutputPort("support_state").Eval(ctx)
+    assert 0.3 < w[0] < 0.7
+    # Lift-off: the left sole in the air (-7 N: its own weight).
+    _load(beh, ctx, -7.0, 590.0)
+    sim.AdvanceTo(t_lift + 0.05)
+    st = beh._get(ctx)
+    assert st.mode == "single" and st.swing_foot == 0
+    w = beh.GetOutputPort("support_state").Eval(ctx)
+    np.testing.assert_array_equal(w, [0.0, 1.0])
+    t_mid = 0.5 * (st.swing.t0 + st.swing.t1)
+    sim.AdvanceTo(t_mid)
+    refs = beh.GetOutputPort("task_references").Eval(ctx)
+    assert refs.foot_p[0][2] == pytest.approx(0.09, abs=1e-3)
+    # Load on the swing sole at 60% of the swing: an early touchdown.
+    planned = st.swing.t1
+    t_hit = st.swing.t0 + 0.6 * (st.swing.t1 - st.swing.t0)
+    sim.AdvanceTo(t_hit)
+    _load(beh, ctx, 100.0, 490.0)
+    sim.AdvanceTo(t_hit + 4 * PERIOD)
+    st = beh._get(ctx)
+    assert st.mode == "double" and st.step == 1 and st.replans == 2
+    e = st.log[0]
+    assert e["kind"] == "early" and e["touchdown_s"] < planned - 0.5
+    # Detected within the glitch filter (2 ticks) plus one tick.
+    assert e["touchdown_s"] - t_hit <= 3 * PERIOD + 1e-9
+    # The schedule shifted: step 1 starts at the touchdown.
+    assert st.t0 == pytest.approx(e["touchdown_s"])
+    # The landed foot's weight ramps up from near zero.
+    w = beh.GetOutputPort("support_state").Eval(ctx)
+    assert 0.0 < w[0] < 1.0 and w[1] == 1.0
+
+
+def test_late_touchdown_goes_to_safe_stand(cm):
+    """No load on the swing sole: the reference descends to the late limit,
+    then the behaviour reports a late step and holds on the stance foot."""
+    beh, ctx = _behavior(cm)
+    sim = Simulator(beh, ctx)
+    _load(beh, ctx, -7.0, 590.0)
+    sim.AdvanceTo(1.05)
+    st = beh._get(ctx)
+    s0 = st.sub.steps[0]
+    sim.AdvanceTo(st.t0 + s0.start_s + s0.duration_s + 0.1)
+    st = beh._get(ctx)
+    assert st.mode == "single"
+    refs = beh.GetOutputPort("task_references").Eval(ctx)
+    assert refs.foot_p[0][2] < -0.01          # still descending
+    sim.AdvanceTo(st.swing.t_limit + 2 * PERIOD)
+    st = beh._get(ctx)
+    assert st.mode == "safe"
+    assert st.log[-1]["kind"] == "late" and st.log[-1]["touchdown_s"] is None
+    assert "no touchdown" in st.events[-1][1]
+    # The DCM moves over the stance (right) sole, the left stays lifted.
+    sim.AdvanceTo(st.hold[1] + 0.1)
+    dcm = beh.GetOutputPort("dcm_reference").Eval(ctx)
+    right = st.feet[1]
+    assert abs(dcm[1] - right[1]) < 0.01
+    w = beh.GetOutputPort("support_state").Eval(ctx)
+    np.testing.assert_array_equal(w, [0.0, 1.0])
+
+
+def test_plan_far_from_the_start_stance_is_rejected(cm):
+    import dataclasses
+
+    plan = _two_steps()
+    far = dataclasses.replace(plan, initial_left_foot=np.array(
+        [0.0, 0.2, 0.0, 0.0]))
+    with pytest.raises(ThorInputError, match="plan_match_tolerance_m"):
+        _behavior(cm, plan=far)
+
+
+def test_walk_config_errors_name_the_key():
+    with pytest.raises(ThorInputError, match="controller.behavior.plan"):
+        mut.validate_walk(mut.Walk())
+    with pytest.raises(ThorInputError,
+                       match="controller.behavior.touchdown_force_high_n"):
+        mut.validate_walk(mut.Walk(plan="x.yaml",
+                                   touchdown_force_high_n=1.0))
+
+
+def test_sub_plan_keeps_remaining_steps_and_gaps():
+    plan = FootstepPlan.load(PLAN)
+    feet = [np.array([0.17, 0.1, 0.0, 0.0]), np.array([0.0, -0.1, 0.0, 0.0])]
+    sub = mut.sub_plan(plan, 1, feet)
+    assert len(sub.steps) == len(plan.steps) - 1
+    assert sub.steps[0].start_s == 0.0
+    assert sub.duration_s == pytest.approx(plan.duration_s
+                                           - plan.steps[0].duration_s)
+    np.testing.assert_array_equal(sub.initial_left_foot, feet[0])
+    two = mut.sub_plan(plan, 1, feet, count=2)
+    assert len(two.steps) == 2
+    assert two.final_double_support_s == plan.steps[3].double_support_s

@@ -1,0 +1,232 @@
+"""Metrics of a walk (the step behaviour), added to a run's metrics.
+
+Every figure is taken from the run's logs; the true state and the true
+contact forces (cheat ports) are used for metrics only.
+
+=========================== ===== ===========================================
+name                        unit  definition
+=========================== ===== ===========================================
+steps_planned               --    steps in the plan
+steps_completed             --    steps that ended in a detected touchdown
+distance_m                  m     true pelvis xy travel, start to end
+final_position_error_m      m     true pelvis xy at the end against the
+                                  midpoint of the plan's final stance
+foothold_error_max_m        m     largest xy distance of a landed foot
+                                  (estimated) from its planned foothold
+cop_error_rms_m, _max_m     m     F/T CoP (the sole's weight below the
+                                  sensor added back) against the plan's
+                                  eCMP, where the feet carry > 100 N, after
+                                  the walk starts (Fig. 3.12)
+foot_force_error_rms_n      N     optimized (QP) against measured (F/T)
+                                  foot force, norm of the difference per
+                                  loaded foot, RMS after the walk starts
+                                  (Fig. 3.10)
+touchdown_latency_ms_max,   ms    from the first true contact force above
+touchdown_latency_ms_mean         5 N after lift-off (contact results,
+                                  1 kHz) to the detected touchdown
+touchdowns_before_contact   --    detections with no true contact before
+early_touchdowns,           --    touchdowns more than
+late_touchdowns                   ``touchdown_on_time_s`` before/after the
+                                  planned time (a late one past the limit
+                                  ends the walk)
+estimator_drift_m           m     estimated against true pelvis position at
+                                  the end
+torque_saturation_ticks     --    controller ticks with any joint torque
+                                  command at its effort limit
+steps                       --    per step: planned and actual touchdown
+                                  times, foothold, foothold error, true
+                                  contact time, detection latency, kind
+=========================== ===== ===========================================
+"""
+
+import numpy as np
+
+from thor_drake import conventions as cv
+from thor_drake.control.swing import cop_in_sole
+
+GRAVITY = 9.81
+#: A foot counts in the CoP and force figures when it carries more (N).
+LOADED_FOOT_N = 20.0
+#: The CoP figure uses samples where the feet carry more than this (N).
+COP_MIN_LOAD_N = 100.0
+#: True contact force that marks a touchdown (N).
+TRUE_CONTACT_N = 5.0
+
+
+def _find(diagram, name):
+    try:
+        return diagram.GetSubsystemByName(name)
+    except RuntimeError:
+        return None
+
+
+def sole_load_below_sensor(plant, robot):
+    """(mass, CoM in the sole frame) of each sole body below the F/T
+    sensor."""
+    out = []
+    ctx = plant.CreateDefaultContext()
+    for f in cv.FEET:
+        body = plant.GetBodyByName(cv.SOLE_BODIES[f], robot)
+        sp = body.CalcSpatialInertiaInBodyFrame(ctx)
+        out.append((float(sp.get_mass()), np.asarray(sp.get_com())))
+    return out
+
+
+def ground_wrench(wrench, mass, com):
+    """The ground's wrench on the sole at the sensor ([torque; force], sole
+    frame) from the sensor's: the sole's weight below the sensor added
+    back (static sole, level ground)."""
+    w = np.array(wrench, float)
+    weight = np.array([0.0, 0.0, mass * GRAVITY])
+    w[3:6] += weight
+    w[0:3] += np.cross(com, weight)
+    return w
+
+
+def _cop_point(w):
+    """The CoP of a ground wrench ([torque; force] at the sensor) on the
+    sole bottom, in the sole body frame."""
+    from thor_drake.model import SOLE_DEPTH
+
+    xy = cop_in_sole(w, SOLE_DEPTH)
+    return np.array([xy[0], xy[1], -SOLE_DEPTH])
+
+
+def walk_metrics(built, root_context) -> dict:
+    """The walk metrics (module docstring); {} without a step behaviour."""
+    d = built.diagram
+    beh = _find(d, "step_behavior")
+    if beh is None:
+        return {}
+    st = beh.walk_state(root_context)
+    plan = beh.plan
+    plant = built.info.plant
+    robot = built.info.robot_instance
+    out = {"steps_planned": len(plan.steps)}
+    steps = [dict(e) for e in st.log]
+    out["steps_completed"] = sum(1 for e in steps
+                                 if e.get("touchdown_s") is not None)
+    xs = built.loggers["state"].FindLog(root_context)
+    X = xs.data()
+    ctx = plant.CreateDefaultContext()
+    pelvis = plant.GetBodyByName(cv.PELVIS_BODY, robot)
+
+    def pelvis_xy(i):
+        plant.SetPositionsAndVelocities(ctx, X[:, i])
+        return plant.EvalBodyPoseInWorld(ctx, pelvis).translation()
+
+    p_start, p_end = pelvis_xy(0), pelvis_xy(X.shape[1] - 1)
+    out["distance_m"] = float(np.linalg.norm(p_end[0:2] - p_start[0:2]))
+    fl, fr = plan.final_feet()
+    mid = 0.5 * (fl[0:2] + fr[0:2])
+    out["final_position_error_m"] = float(np.linalg.norm(p_end[0:2] - mid))
+    errs = [e["foothold_error_m"] for e in steps if "foothold_error_m" in e]
+    out["foothold_error_max_m"] = float(max(errs)) if errs else None
+    # Touchdown latency against the true contact (1 kHz contact log).
+    fine = _find(d, "log_contact_fine")
+    lat = []
+    before = 0
+    if fine is not None:
+        log = fine.FindLog(root_context)
+        tf, F = log.sample_times(), log.data()
+        for e in steps:
+            k = cv.FEET.index(e["foot"])
+            if e.get("touchdown_s") is None:
+                continue
+            win = (tf > e["lift_off_s"] + 0.05) & (tf <= e["touchdown_s"]
+                                                  + 0.5)
+            hit = np.flatnonzero(win & (F[4 + k] > TRUE_CONTACT_N))
+            if hit.size:
+                t_true = float(tf[hit[0]])
+                e["true_contact_s"] = t_true
+                e["detection_latency_ms"] = 1e3 * (e["touchdown_s"] - t_true)
+                if t_true > e["touchdown_s"]:
+                    before += 1
+                else:
+                    lat.append(e["detection_latency_ms"])
+            else:
+                e["true_contact_s"] = None
+                before += 1
+    out["touchdown_latency_ms_max"] = float(max(lat)) if lat else None
+    out["touchdown_latency_ms_mean"] = float(np.mean(lat)) if lat else None
+    out["touchdowns_before_contact"] = before
+    out["early_touchdowns"] = sum(1 for e in steps if e["kind"] == "early")
+    out["late_touchdowns"] = sum(1 for e in steps if e["kind"] == "late")
+    out["walk_mode_final"] = st.mode
+    out["walk_events"] = [[float(t), str(m)] for t, m in st.events]
+    # Estimator drift at the end.
+    est = _find(d, "state_estimator")
+    if est is not None:
+        xe = est.GetOutputPort("state_estimated").Eval(
+            est.GetMyContextFromRoot(root_context))
+        out["estimator_drift_m"] = float(np.linalg.norm(xe[4:7] - p_end))
+    # Torque saturation, CoP and force errors.
+    t_walk = beh._cfg.start_time_s
+    tau_log = _find(d, "log_wbc_tau")
+    if tau_log is not None:
+        tau = tau_log.FindLog(root_context).data()
+        lim = built.info.joint_map.effort[:, None]
+        out["torque_saturation_ticks"] = int(np.sum(np.any(
+            np.abs(tau) >= 0.999 * lim, axis=0)))
+    out.update(_cop_and_force_errors(built, root_context, t_walk))
+    out["steps"] = steps
+    return out
+
+
+def _cop_and_force_errors(built, root_context, t_walk):
+    d = built.diagram
+    plant = built.info.plant
+    robot = built.info.robot_instance
+    ecmp_log = _find(d, "log_ecmp_reference")
+    f_log = _find(d, "log_wbc_forces")
+    if ecmp_log is None:
+        return {}
+    le = ecmp_log.FindLog(root_context)
+    te, E = le.sample_times(), le.data()
+    soles = [plant.GetBodyByName(cv.SOLE_BODIES[f], robot) for f in cv.FEET]
+    load = sole_load_below_sensor(plant, robot)
+    xs = built.loggers["state"].FindLog(root_context)
+    ts, X = xs.sample_times(), xs.data()
+    wl = built.loggers["wrench_left"].FindLog(root_context)
+    wr = built.loggers["wrench_right"].FindLog(root_context)
+    tw = wl.sample_times()
+    W = (wl.data(), wr.data())
+    ctx = plant.CreateDefaultContext()
+    if f_log is not None:
+        lf = f_log.FindLog(root_context)
+        tq, Fq = lf.sample_times(), lf.data()
+    cop_err, f_err = [], []
+    for i in range(len(ts)):
+        t = ts[i]
+        if t < t_walk:
+            continue
+        plant.SetPositionsAndVelocities(ctx, X[:, i])
+        j = min(np.searchsorted(tw, t), len(tw) - 1)
+        num, fz_tot = np.zeros(2), 0.0
+        for k in range(2):
+            w = ground_wrench(W[k][:, j], *load[k])
+            X_WS = plant.EvalBodyPoseInWorld(ctx, soles[k])
+            if w[5] > LOADED_FOOT_N:
+                p = X_WS.multiply(_cop_point(w))
+                num += w[5] * p[0:2]
+                fz_tot += w[5]
+            if f_log is not None and w[5] > LOADED_FOOT_N:
+                q = min(max(np.searchsorted(tq, t, side="right") - 1, 0),
+                        len(tq) - 1)
+                f_opt = Fq[12 * k:12 * k + 12, q].reshape(4, 3).sum(0)
+                f_meas = X_WS.rotation().multiply(w[3:6])
+                f_err.append(np.linalg.norm(f_opt - f_meas))
+        if fz_tot > COP_MIN_LOAD_N:
+            m = min(max(np.searchsorted(te, t, side="right") - 1, 0),
+                    len(te) - 1)
+            cop_err.append(np.linalg.norm(num / fz_tot - E[0:2, m]))
+    out = {}
+    if cop_err:
+        c = np.asarray(cop_err)
+        out["cop_error_rms_m"] = float(np.sqrt(np.mean(c ** 2)))
+        out["cop_error_max_m"] = float(c.max())
+    else:
+        out["cop_error_rms_m"] = out["cop_error_max_m"] = None
+    out["foot_force_error_rms_n"] = (float(np.sqrt(np.mean(np.square(
+        f_err)))) if f_err else None)
+    return out
