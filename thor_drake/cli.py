@@ -21,6 +21,7 @@ from thor_drake.errors import ThorInputError
 COMMAND_MODULES = [
     "thor_drake.commands",
     "thor_drake.planning.commands",
+    "thor_drake.planning.plan_commands",
     "thor_drake.actuation.sea_commands",
     "thor_drake.actuation.joint_commands",
     "thor_drake.control.commands",

@@ -1,0 +1,131 @@
+"""Walking system tests: the step behaviour on the whole stack.
+
+The acceptance figures of the walking scenarios (docs/walking.md):
+every step walked without a fall, the pelvis within 5 cm of the final
+stance, the DCM error (true DCM against the reference) below 2 cm RMS and
+6 cm peak, touchdowns detected within 60 ms of the true contact and never
+before it.  Plans the controller was not tuned on (seeded random plans
+inside the envelope, a one-step plan) walk too.
+"""
+
+from pathlib import Path
+
+import pytest
+
+from thor_drake.cli import main
+from thor_drake.run import run
+from thor_drake.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+WALK = ROOT / "diagrams" / "walk_cement.yaml"
+
+
+def _check_walk(m, *, final_tol=0.05):
+    assert not m["fell"], m["fell_reason"]
+    assert m["steps_completed"] == m["steps_planned"], m["steps"]
+    assert m["walk_mode_final"] == "final"
+    assert m["qp_failures"] == 0
+    assert m["final_position_error_m"] < final_tol
+    assert m["dcm_error_rms_m"] < 0.02
+    assert m["dcm_error_max_m"] < 0.06
+    assert m["touchdowns_before_contact"] == 0
+    assert m["touchdown_latency_ms_max"] <= 60.0
+
+
+@pytest.mark.slow
+def test_walk_cement_walks_every_step():
+    """walk_cement.yaml: the hardware gait, nine steps on cement."""
+    m = run(scenario=load_scenario(WALK)).metrics
+    _check_walk(m)
+    assert m["steps_planned"] == 9
+    assert m["distance_m"] == pytest.approx(1.4, abs=0.05)
+    assert m["foothold_error_max_m"] < 0.02
+    assert m["estimator_drift_m"] < 0.05
+    assert m["cop_error_rms_m"] < 0.05
+    assert m["late_touchdowns"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_random_plans_walk(seed, tmp_path):
+    """Seeded random plans inside the envelope, with walk_cement's
+    controller block unchanged."""
+    plan = tmp_path / f"plan{seed}.yaml"
+    assert main(["plan", "random", "--seed", str(seed), "--steps", "4",
+                 "--out", str(plan)]) == 0
+    s = load_scenario(WALK, overrides=[f"controller.behavior.plan={plan}"])
+    m = run(scenario=s, duration=1.0 + 4 * 3.6 + 2.0).metrics
+    _check_walk(m)
+
+
+@pytest.mark.slow
+def test_one_step_plan_walks(tmp_path):
+    plan = tmp_path / "one.yaml"
+    plan.write_text(
+        "initial:\n  left_foot: [0.0, 0.095, 0.0, 0.0]\n"
+        "  right_foot: [0.0, -0.095, 0.0, 0.0]\n"
+        "com_height_m: 0.80\nsingle_support_com_height_m: 0.80\n"
+        "final_double_support_s: 1.5\n"
+        "steps:\n  - {foot: right, pose: [0.15, -0.095, 0.0, 0.0], "
+        "duration_s: 3.0, double_support_s: 1.1, swing_apex_m: 0.08}\n")
+    s = load_scenario(WALK, overrides=[f"controller.behavior.plan={plan}"])
+    m = run(scenario=s, duration=6.5).metrics
+    _check_walk(m, final_tol=0.05)
+    assert m["steps_planned"] == 1
+
+
+def test_rejected_plan_fails_before_the_simulation(tmp_path, capsys):
+    """A plan the planner rejects (a step far beyond the leg's reach) is a
+    one-line input error naming the plan, before any simulation."""
+    bad = tmp_path / "far.yaml"
+    bad.write_text(
+        "initial:\n  left_foot: [0.0, 0.095, 0.0, 0.0]\n"
+        "  right_foot: [0.0, -0.095, 0.0, 0.0]\n"
+        "com_height_m: 0.80\nsingle_support_com_height_m: 0.80\n"
+        "steps:\n  - {foot: left, pose: [2.0, 0.1, 0.0, 0.0], "
+        "duration_s: 3.0, double_support_s: 1.0}\n")
+    code = main(["run", str(WALK), "--set",
+                 f"controller.behavior.plan={bad}", "--duration", "0.1"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "far.yaml" in err and "too long" in err
+
+
+def test_walk_scenario_plan_path_is_relative_to_the_file():
+    s = load_scenario(WALK)
+    plan = Path(s.controller.behavior.plan)
+    assert plan.is_absolute() and plan.exists()
+    assert plan == (ROOT / "diagrams" / "plans" / "walk_cement.yaml")
+
+
+def test_missing_plan_is_an_input_error(capsys):
+    code = main(["run", str(WALK), "--set",
+                 "controller.behavior.plan=nope.yaml", "--duration", "0.1"])
+    assert code == 2
+    assert "nope.yaml" in capsys.readouterr().err
+
+
+def test_plan_random_cli(tmp_path, capsys):
+    from thor_drake.planning.footsteps import FootstepPlan
+    from thor_drake.planning.random_plans import ENVELOPE
+
+    out = tmp_path / "p.yaml"
+    assert main(["plan", "random", "--seed", "3", "--steps", "6", "--out",
+                 str(out)]) == 0
+    plan = FootstepPlan.load(out)
+    assert len(plan.steps) == 6
+    lo, hi = ENVELOPE["duration_s"]
+    assert all(lo <= s.duration_s <= hi for s in plan.steps)
+    # The same seed gives the same plan; another seed another.
+    out2 = tmp_path / "q.yaml"
+    main(["plan", "random", "--seed", "3", "--steps", "6", "--out",
+          str(out2)])
+    assert out.read_text() == out2.read_text()
+    main(["plan", "random", "--seed", "4", "--steps", "6", "--out",
+          str(out2)])
+    assert out.read_text() != out2.read_text()
+    assert main(["plan", "random", "--seed", "-1", "--steps", "3", "--out",
+                 str(out2)]) == 2
+    assert main(["plan", "random", "--seed", "1", "--steps", "0", "--out",
+                 str(out2)]) == 2
+    assert "--steps" in capsys.readouterr().err
