@@ -1,4 +1,4 @@
-"""Subcommands of the Foundation: ``run`` and ``bench``."""
+"""The ``run`` and ``bench`` subcommands."""
 
 import json
 import sys
@@ -13,7 +13,7 @@ def add_parser(subparsers) -> None:
         "run", help="simulate a scenario file",
         description="Simulate a scenario (diagrams/*.yaml); print metrics "
         "JSON; optionally write a standalone Meshcat HTML recording and the "
-        "metrics JSON file.")
+        "metrics JSON file.  An output path of - means standard output.")
     p.add_argument("scenario", metavar="SCENARIO.yaml",
                    help="scenario file (e.g. diagrams/stand.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[],
@@ -28,7 +28,11 @@ def add_parser(subparsers) -> None:
                    help="write the metrics JSON")
     p.add_argument("--graphviz", metavar="OUT.dot", default=None,
                    help="write the diagram's Graphviz description (render "
-                   "with `dot -Tsvg`)")
+                   "with `dot -Tsvg`); written with the other outputs "
+                   "after the run")
+    p.add_argument("--graphviz-only", action="store_true",
+                   help="write --graphviz OUT.dot as soon as the diagram is "
+                   "built and exit without simulating (prints no metrics)")
     p.set_defaults(func=_run)
     bench.add_parser(subparsers)
 
@@ -43,7 +47,9 @@ def _run(args) -> int:
     scenario = load_scenario(args.scenario, overrides=args.overrides)
     result = run(scenario=scenario, duration=args.duration,
                  record=args.record, metrics_path=args.metrics,
-                 graphviz=args.graphviz)
+                 graphviz=args.graphviz, graphviz_only=args.graphviz_only)
+    if result.metrics is None:
+        return 0
     json.dump(result.metrics, sys.stdout, indent=2, sort_keys=True)
     print()
     return 0

@@ -12,7 +12,7 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 
 from thor_drake.builder import build_diagram, set_initial_conditions
-from thor_drake.io import check_writable, write_atomic, write_json
+from thor_drake.io import check_outputs, write_atomic, write_json
 from thor_drake.scenario import Scenario
 from thor_drake.station import quiet_drake_warnings
 
@@ -85,7 +85,7 @@ class RunResult:
 
 def run(*, scenario: Scenario, duration: float = None, record: str = None,
         metrics_path: str = None, realtime_rate: float = 0.0,
-        graphviz: str = None) -> RunResult:
+        graphviz: str = None, graphviz_only: bool = False) -> RunResult:
     """Simulates ``scenario``; returns its metrics and the diagram.
 
     Args:
@@ -97,12 +97,26 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
             possible).
         graphviz: path of the diagram's Graphviz (dot) description to
             write.
+        graphviz_only: write ``graphviz`` right after the diagram is
+            built and return without simulating (``metrics`` and
+            ``context`` of the result are None).
 
-    Output files are written whole at the end, or not at all.
+    Output files are written whole at the end, or not at all: a run that
+    fails writes none of them.  Paths are checked before any work.
     """
-    for path in (record, metrics_path, graphviz):
-        if path is not None:
-            check_writable(path)
+    if graphviz_only:
+        from thor_drake.errors import ThorInputError
+
+        if graphviz is None:
+            raise ThorInputError("--graphviz-only needs --graphviz OUT.dot")
+        for option, path in (("--record", record),
+                             ("--metrics", metrics_path)):
+            if path is not None:
+                raise ThorInputError(
+                    f"--graphviz-only runs no simulation, so {option} "
+                    "would not be written; drop one of them")
+    check_outputs({"--record": record, "--metrics": metrics_path,
+                   "--graphviz": graphviz})
     duration = scenario.simulation_duration if duration is None else duration
     if not np.isfinite(duration) or duration < 0:
         from thor_drake.errors import ThorInputError
@@ -110,8 +124,12 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
         raise ThorInputError(f"duration must be >= 0, got {duration}")
     meshcat = make_meshcat() if record else None
     built = build_diagram(scenario, meshcat=meshcat)
+    dot = None
     if graphviz is not None:
-        write_atomic(graphviz, built.diagram.GetGraphvizString(max_depth=2))
+        dot = built.diagram.GetGraphvizString(max_depth=2)
+    if graphviz_only:
+        write_atomic(graphviz, dot)
+        return RunResult(metrics=None, built=built, context=None)
     with quiet_drake_warnings():
         simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
@@ -134,4 +152,6 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
         write_atomic(record, meshcat.StaticHtml())
     if metrics_path is not None:
         write_json(metrics_path, metrics)
+    if dot is not None:
+        write_atomic(graphviz, dot)
     return RunResult(metrics=metrics, built=built, context=context)

@@ -48,15 +48,14 @@ def _positive(name, value):
 
 def _chirp(args) -> int:
     from thor_drake.actuation.leg_experiments import hip_chirp
-    from thor_drake.io import check_writable
+    from thor_drake.io import check_outputs
 
     _positive("--duration", args.duration)
     if not -0.5 < args.mass_error < 1.0:
         raise ThorInputError(
             f"--mass-error must be in (-0.5, 1), got {args.mass_error}")
-    for path in (args.plot, args.plot_velocity):
-        if path:
-            check_writable(path)
+    check_outputs({"--plot": args.plot or None,
+                   "--plot-velocity": args.plot_velocity or None})
     figures, logs = hip_chirp(duration=args.duration,
                               mass_error=args.mass_error)
     if args.plot:

@@ -81,9 +81,7 @@ def run_dcm_plan(*, plan, constant_omega=False, out=None, plot=None,
 
     if repeat < 1:
         raise ThorInputError(f"--repeat must be >= 1, got {repeat}")
-    for path in (out, plot):
-        if path is not None:
-            io.check_writable(path)
+    io.check_outputs({"--out": out, "--plot": plot})
     fp = FootstepPlan.load(plan)
     cfg = dcm.DcmPlannerConfig(constant_omega=constant_omega)
     traj = dcm.plan_dcm(fp, cfg)
