@@ -27,7 +27,7 @@ STAIRS = (Path(__file__).resolve().parents[1] / "diagrams" / "plans"
 
 def run(*, out_dir, plan=STAIRS) -> list[Path]:
     """Computes all figures, then writes them; returns the paths."""
-    out_dir = Path(out_dir)
+    out_dir = io.make_output_dir(out_dir)
     names = [f"fig4_{k}.png" for k in range(2, 7)]
     for n in names:
         io.check_writable(out_dir / n)

@@ -46,13 +46,11 @@ def run(*, out_dir):
     from thor_drake.actuation import impedance_analysis as ia
     from thor_drake.actuation import leg_experiments as le
     from thor_drake.analysis.frequency import frequency_response
-    from thor_drake.errors import ThorInputError
-    from thor_drake.io import save_figure_atomic
+    from thor_drake.io import make_output_dir, save_figure_atomic
     from thor_drake.viz.joint_plots import (plot_chirp,
                                             plot_velocity_estimates)
 
-    if not os.path.isdir(out_dir):
-        raise ThorInputError(f"--out-dir {out_dir} is not a directory")
+    make_output_dir(out_dir)
     figures = {}
     chirp, logs = le.hip_chirp()
     figures["fig2_13"] = chirp

@@ -34,7 +34,7 @@ SCENARIO = (Path(__file__).resolve().parents[1] / "diagrams"
 def run(*, out_dir, force_n=200.0, duration=7.5, record=False,
         scenario=SCENARIO) -> dict:
     """Simulates, then writes the figure and metrics; returns the metrics."""
-    out_dir = Path(out_dir)
+    out_dir = io.make_output_dir(out_dir)
     fig_path = out_dir / "fig3_7_push_response.png"
     metrics_path = out_dir / "push_recovery_metrics.json"
     html = out_dir / "push_recovery.html" if record else None

@@ -47,10 +47,8 @@ def run(*, out_dir, duration=20.0):
     from thor_drake import io
     from thor_drake.actuation import sea, sea_diagrams as sd
     from thor_drake.analysis import frequency, sysid
-    from thor_drake.errors import ThorInputError
 
-    if not os.path.isdir(out_dir):
-        raise ThorInputError(f"--out-dir {out_dir} is not a directory")
+    io.make_output_dir(out_dir)
     paths = {k: os.path.join(out_dir, v) for k, v in {
         "2.6": "fig2_6_open_loop_sysid.png",
         "2.8": "fig2_8_closed_loop.png",

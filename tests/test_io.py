@@ -279,6 +279,8 @@ def test_commands_refuse_one_file_for_two_outputs(tmp_path, capsys, argv,
     assert code == 2
     assert err.startswith("thor-drake: error: ") and options in err
     assert list(tmp_path.iterdir()) == []
+
+
 # --- run --graphviz ---------------------------------------------------------
 
 def test_graphviz_only_writes_the_diagram_without_simulating(
@@ -330,3 +332,34 @@ def test_failed_run_leaves_no_graphviz_file(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+# --- example output folders -------------------------------------------------
+
+def test_make_output_dir_creates_parents(tmp_path):
+    out = mut.make_output_dir(tmp_path / "a" / "b")
+    assert out.is_dir()
+    assert mut.make_output_dir(out) == out               # exists: fine
+
+
+def test_make_output_dir_refuses_a_file_in_the_way(tmp_path):
+    (tmp_path / "f").write_text("")
+    with pytest.raises(ThorInputError, match="cannot create folder"):
+        mut.make_output_dir(tmp_path / "f")
+    with pytest.raises(ThorInputError, match="cannot create folder"):
+        mut.make_output_dir(tmp_path / "f" / "sub")
+
+
+@pytest.mark.parametrize("script", sorted(
+    (REPO / "examples").glob("*.py")), ids=lambda p: p.name)
+def test_every_example_with_an_out_dir_creates_it(script):
+    """Each example taking --out-dir calls make_output_dir in run(), so a
+    new folder such as ``--out-dir figs`` works."""
+    tree = ast.parse(script.read_text())
+    takes_out_dir = any(isinstance(n, ast.Constant) and n.value == "--out-dir"
+                        for n in ast.walk(tree))
+    if not takes_out_dir:
+        pytest.skip("no --out-dir")
+    (run_fn,) = [n for n in tree.body
+                 if isinstance(n, ast.FunctionDef) and n.name == "run"]
+    called = {getattr(n.func, "attr", getattr(n.func, "id", None))
+              for n in ast.walk(run_fn) if isinstance(n, ast.Call)}
+    assert "make_output_dir" in called
