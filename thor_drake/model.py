@@ -26,7 +26,14 @@ from thor_drake import conventions as cv
 from thor_drake.errors import ThorInputError
 
 VARIANTS = ("sim", "controller", "fixed_leg")
-MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "thor"
+#: The model as installed from a wheel (setup.py copies it there) ...
+_PACKAGED_MODEL_DIR = Path(__file__).resolve().parent / "models" / "thor"
+#: ... and in the source tree (a checkout or an editable install).
+_SOURCE_MODEL_DIR = (Path(__file__).resolve().parent.parent / "models"
+                     / "thor")
+MODEL_DIR = (_PACKAGED_MODEL_DIR
+             if (_PACKAGED_MODEL_DIR / "thor.urdf").is_file()
+             else _SOURCE_MODEL_DIR)
 URDF_PATH = MODEL_DIR / "thor.urdf"
 
 #: Pelvis height of the fixed-base leg stand (m): the foot hangs clear.
