@@ -50,6 +50,8 @@ def joint_gain_vectors(gains: JointGains):
             group = "head"
         elif "wrist" in name:
             group = "wrist"
+        elif name.endswith("shoulder_yaw"):
+            group = "shoulder_yaw"
         else:
             group = "arm"
         k[i] = getattr(gains, f"{group}_stiffness")

@@ -105,11 +105,22 @@ ActuationConfig = Union[IdealActuation, SeaActuation]
 class JointGains:
     """Joint stiffness (N m/rad) and damping (N m s/rad) per joint group.
 
-    The impedance law runs explicitly at the 500 Hz bus rate, so damping is
-    bounded by the smallest link inertia a joint drives: B T / I must stay
-    well below 2 (T = 2 ms).  The defaults respect that with the feet in the
-    air (foot about ankle: I ~ 0.005 kg m^2; hand about the wrist yaw axis
-    ~ 0.0004 kg m^2, hence the soft wrists).
+    The impedance law runs explicitly at the 500 Hz bus rate (T = 2 ms) and
+    its torque is held over the plant steps in between, so each joint mode
+    needs B T / I and K T^2 / I well below the explicit-update limits (a
+    pure damper diverges at B T / I = 2).  I is the effective inertia the
+    joint drives with the other joints free, 1 / (M^-1)_ii of the plant's
+    mass matrix, which can be far below the locked-joint diagonal M_ii.
+    At the nominal crouch, arms hanging, base free (docs/metrics.md):
+
+    - shoulder yaw: I = 0.0035 kg m^2 (M_ii = 0.030), hence its own group;
+      the arm damping of 3 gave B T / I = 1.7 and a 120 Hz limit cycle at
+      the 40 N m effort limit with the wrist yaw.  0.5 gives 0.29.
+    - wrist yaw: I = 0.00064 kg m^2, B T / I = 0.16, K T^2 / I = 0.03.
+    - ankle roll: I = 0.0031 kg m^2 with the foot in the air, B T / I =
+      1.3 and K T^2 / I = 1.0: stable, but the least margin; on the ground
+      the ankle drives the whole robot.
+    - every other joint: B T / I <= 0.65, K T^2 / I <= 0.5.
     """
     hip_yaw_stiffness: float = 1000.0
     hip_yaw_damping: float = 10.0
@@ -119,8 +130,10 @@ class JointGains:
     ankle_damping: float = 2.0
     waist_stiffness: float = 1000.0
     waist_damping: float = 20.0
-    arm_stiffness: float = 150.0
+    arm_stiffness: float = 150.0       # shoulder pitch/roll, elbow
     arm_damping: float = 3.0
+    shoulder_yaw_stiffness: float = 150.0
+    shoulder_yaw_damping: float = 0.5
     wrist_stiffness: float = 5.0
     wrist_damping: float = 0.05
     head_stiffness: float = 20.0
