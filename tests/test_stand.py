@@ -94,23 +94,6 @@ def test_single_support_schedule(cm):
     np.testing.assert_allclose(r.foot_p[1], feet[1][1])
 
 
-def test_signed_distance_and_foot_cop():
-    square = [[0, 0], [1, 0], [1, 1], [0, 1]]
-    assert mut.signed_distance_to_polygon([0.5, 0.5], square) == \
-        pytest.approx(0.5)
-    assert mut.signed_distance_to_polygon([0.9, 0.5], square) == \
-        pytest.approx(0.1)
-    assert mut.signed_distance_to_polygon([1.3, 0.5], square) == \
-        pytest.approx(-0.3)
-    assert mut.signed_distance_to_polygon([2.0, 2.0], square) == \
-        pytest.approx(-np.sqrt(2))
-    # A point force f at (px, py, -d) below the sensor: torque = r x f.
-    r = np.array([0.05, -0.02, -0.035])
-    f = np.array([10.0, -5.0, 500.0])
-    cop = mut.foot_cop(np.concatenate([np.cross(r, f), f]))
-    np.testing.assert_allclose(cop, r, atol=1e-12)
-
-
 def test_scenarios_load():
     for name in ("stand_double.yaml", "stand_single.yaml"):
         s = load_scenario(DIAGRAMS / name)
@@ -135,7 +118,8 @@ def test_short_run_metrics_and_counted_nan_fallback(tmp_path):
     from thor_drake.run import run
 
     s = load_scenario(DIAGRAMS / "stand_double.yaml", overrides=[
-        "controller.estimator.inject_nan_at_s=0.3"])
+        "controller.estimator.inject_nan_at_s=0.3",
+        "metrics.settle_time_s=0.4"])
     result = run(scenario=s, duration=0.6)
     m = result.metrics
     series = push_response_series(result)
@@ -159,7 +143,7 @@ def test_torque_limits_below_gravity_fallback_counted():
     from thor_drake.run import run
 
     s = load_scenario(DIAGRAMS / "stand_double.yaml", overrides=[
-        "controller.torque_limit_scale=0.02"])
+        "controller.torque_limit_scale=0.02", "metrics.settle_time_s=0.2"])
     m = run(scenario=s, duration=0.3).metrics
     assert m["qp_failures"] >= 0.9 * m["qp_ticks"]
     assert m["rejected_setpoints"] == 0

@@ -488,7 +488,8 @@ def test_quadprog_runs_stand_single_without_failures():
 
     path = Path(__file__).resolve().parent.parent / "diagrams"
     s = load_scenario(path / "stand_single.yaml",
-                      overrides=["controller.solver=quadprog"])
+                      overrides=["controller.solver=quadprog",
+                                 "metrics.settle_time_s=2.0"])
     m = run(scenario=s, duration=3.0).metrics
     assert m["qp_ticks"] >= 450
     assert m["qp_failures"] == 0

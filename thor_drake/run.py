@@ -13,10 +13,11 @@ from pydrake.systems.analysis import Simulator
 
 from thor_drake.builder import build_diagram, set_initial_conditions
 from thor_drake.io import check_writable, write_atomic, write_json
+from thor_drake.metrics import GRAVITY, check_duration, compute_metrics
 from thor_drake.scenario import Scenario
 from thor_drake.station import quiet_drake_warnings
 
-GRAVITY = 9.81
+__all__ = ["GRAVITY", "RunResult", "compute_metrics", "make_meshcat", "run"]
 
 
 def make_meshcat():
@@ -26,53 +27,6 @@ def make_meshcat():
     params = MeshcatParams()
     params.host = "localhost"
     return Meshcat(params)
-
-
-def compute_metrics(built, root_context, wall_time_s: float) -> dict:
-    """Metrics over the logged run (true state: a cheat, for metrics)."""
-    s = built.scenario
-    plant = built.info.plant
-    contact = built.loggers["contact"].FindLog(root_context)
-    t = contact.sample_times()
-    data = contact.data()
-    sim_time = root_context.get_time()
-    mass = plant.CalcTotalMass(plant.CreateDefaultContext(),
-                               [built.info.robot_instance])
-    weight = mass * GRAVITY
-    ground = built.info.terrain.height_at(*s.initial.xy_m)
-    pelvis_z = data[2] - ground if data.size else np.array([])
-    fell_height = bool(np.any(pelvis_z < s.metrics.fall_pelvis_height_m))
-    fell_contact = bool(np.any(data[1] > 0.5)) if data.size else False
-    settled = t >= min(s.metrics.settle_time_s, 0.5 * sim_time)
-    fz = data[0, settled] if data.size else np.array([])
-    metrics = {
-        "scenario_terrain": type(s.terrain).__name__,
-        "sim_time_s": float(sim_time),
-        "wall_time_s": float(wall_time_s),
-        "real_time_factor": float(sim_time / wall_time_s)
-        if wall_time_s > 0 else None,
-        "fell": fell_height or fell_contact,
-        "fell_reason": ("pelvis_low" if fell_height else
-                        "non_foot_contact" if fell_contact else None),
-        "total_mass_kg": float(mass),
-        "contact_force_z_mean_n": float(np.mean(fz)) if fz.size else None,
-        "contact_force_z_over_weight": float(np.mean(fz) / weight)
-        if fz.size else None,
-        "pelvis_height_min_m": float(np.min(pelvis_z)) if data.size else None,
-        "pelvis_height_final_m": float(pelvis_z[-1]) if data.size else None,
-        "rejected_setpoints": int(built.station.GetOutputPort(
-            "rejected_setpoints").Eval(
-                built.station.GetMyContextFromRoot(root_context))[0]),
-    }
-    from thor_drake.control.stand import controller_metrics
-
-    metrics.update(controller_metrics(built, root_context))
-    torque = built.loggers["torque"].FindLog(root_context).data()
-    if torque.size:
-        limit = built.info.joint_map.effort
-        metrics["max_torque_ratio"] = float(np.max(
-            np.abs(torque) / limit[:, None]))
-    return metrics
 
 
 @dataclass
@@ -90,7 +44,9 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
 
     Args:
         scenario: a loaded, validated Scenario.
-        duration: overrides ``scenario.simulation_duration`` (s).
+        duration: overrides ``scenario.simulation_duration`` (s): 0
+            (build only) or at least ``metrics.settle_time_s`` plus one
+            ``metrics.sample_period_s``, else ThorInputError.
         record: path of a standalone Meshcat HTML recording to write.
         metrics_path: path of the metrics JSON to write.
         realtime_rate: Simulator target real-time rate (0 = as fast as
@@ -103,11 +59,13 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
     for path in (record, metrics_path, graphviz):
         if path is not None:
             check_writable(path)
+    name = "simulation_duration" if duration is None else "duration"
     duration = scenario.simulation_duration if duration is None else duration
     if not np.isfinite(duration) or duration < 0:
         from thor_drake.errors import ThorInputError
 
         raise ThorInputError(f"duration must be >= 0, got {duration}")
+    check_duration(scenario, duration, name=name)
     meshcat = make_meshcat() if record else None
     built = build_diagram(scenario, meshcat=meshcat)
     if graphviz is not None:

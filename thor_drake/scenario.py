@@ -190,16 +190,41 @@ class VisualizationConfig:
 
 @dc.dataclass
 class MetricsConfig:
-    """Run metrics.
+    """Run metrics (every metric is defined in docs/metrics.md).
+
+    THOR has fallen (``fell``) at the first sample where any of the fall
+    criteria holds: a THOR body other than a sole touches the world, the
+    pelvis is outside [``fall_pelvis_height_min_m``,
+    ``fall_pelvis_height_max_m``] above the terrain under it, the torso
+    tilts more than ``fall_torso_tilt_rad`` from vertical, or, after the
+    first touchdown, no sole touches anything for more than
+    ``fall_airborne_s``.
 
     Attributes:
-        fall_pelvis_height_m: ``fell`` when the pelvis drops below this
-            height above the initial ground height (m).
-        sample_period_s: metrics sampling period (s).
-        settle_time_s: metrics that describe steady state ignore the time
-            before this (s).
+        fall_pelvis_height_min_m: lowest pelvis height above the terrain
+            under it (m); 0.5 m is well below the nominal crouch's 0.78 m
+            and above a kneeling THOR.
+        fall_pelvis_height_max_m: highest pelvis height above the terrain
+            under it (m); 1.2 m is above THOR's straight-legged stand
+            (about 0.95 m) plus a 0.2 m hop.
+        fall_torso_tilt_rad: largest angle between the torso's z axis and
+            the vertical (rad); 45 deg, beyond any posture the stand and
+            push-recovery behaviours command.
+        fall_airborne_s: longest time with neither sole in contact (s),
+            counted after the first touchdown; 0.2 s is longer than any
+            bounce of a drop onto the ground.  At least
+            ``sample_period_s``.
+        sample_period_s: metrics sampling period (s); 10 ms resolves the
+            fall criteria and the 150 Hz controller's steady state.
+        settle_time_s: metrics that describe steady state use the samples
+            from this time on, the others (landing) the samples before
+            (s).  A run must be longer than this by one sample period, or
+            have duration 0 (build only: steady-state metrics null).
     """
-    fall_pelvis_height_m: float = 0.5
+    fall_pelvis_height_min_m: float = 0.5
+    fall_pelvis_height_max_m: float = 1.2
+    fall_torso_tilt_rad: float = math.pi / 4
+    fall_airborne_s: float = 0.2
     sample_period_s: float = 0.01
     settle_time_s: float = 1.0
 
@@ -308,9 +333,32 @@ def validate(s: Scenario) -> Scenario:
             raise ThorInputError("push.force_n must be [x, y, z]")
     _positive("visualization.publish_period_s",
               s.visualization.publish_period_s)
-    _positive("metrics.sample_period_s", s.metrics.sample_period_s)
-    _nonnegative("metrics.settle_time_s", s.metrics.settle_time_s)
+    _validate_metrics(s.metrics)
     return s
+
+
+def _validate_metrics(m: MetricsConfig) -> None:
+    _positive("metrics.sample_period_s", m.sample_period_s)
+    _nonnegative("metrics.settle_time_s", m.settle_time_s)
+    _nonnegative("metrics.fall_pelvis_height_min_m",
+                 m.fall_pelvis_height_min_m)
+    _positive("metrics.fall_pelvis_height_max_m", m.fall_pelvis_height_max_m)
+    if not m.fall_pelvis_height_max_m > m.fall_pelvis_height_min_m:
+        raise ThorInputError(
+            "metrics.fall_pelvis_height_max_m must be greater than "
+            f"metrics.fall_pelvis_height_min_m, got "
+            f"{m.fall_pelvis_height_max_m!r} <= "
+            f"{m.fall_pelvis_height_min_m!r}")
+    if not (math.isfinite(m.fall_torso_tilt_rad)
+            and 0 < m.fall_torso_tilt_rad <= math.pi):
+        raise ThorInputError("metrics.fall_torso_tilt_rad must be in "
+                             f"(0, pi], got {m.fall_torso_tilt_rad!r}")
+    _positive("metrics.fall_airborne_s", m.fall_airborne_s)
+    if m.fall_airborne_s < m.sample_period_s:
+        raise ThorInputError(
+            f"metrics.fall_airborne_s ({m.fall_airborne_s!r} s) must be at "
+            "least metrics.sample_period_s "
+            f"({m.sample_period_s!r} s): the samples cannot resolve it")
 
 
 def load_scenario(filename=None, *, text=None, overrides=()) -> Scenario:

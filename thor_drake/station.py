@@ -272,12 +272,27 @@ class PushForce(LeafSystem):
         output.set_value([f])
 
 
+#: The entries of ContactMonitor's ``contact_summary`` output, in order.
+CONTACT_SUMMARY = (
+    "force_z_n",          # total vertical contact force on THOR (N)
+    "non_foot_contact",   # 1 if a THOR body other than a sole touches
+    "pelvis_z_m",         # pelvis origin height in world (m)
+    "num_contacts",       # number of THOR contacts (point pairs/surfaces)
+    "force_z_left_n",     # vertical contact force on the left sole (N)
+    "force_z_right_n",    # the same, right sole (N)
+    "contact_left",       # 1 if the left sole touches anything, else 0
+    "contact_right",      # the same, right sole
+)
+
+
 class ContactMonitor(LeafSystem):
     """Contact summary for metrics (a cheat: uses the true contacts).
 
-    Output ``contact_summary`` (6): [total vertical contact force on THOR
-    (N), 1 if any non-foot THOR body touches anything else else 0, pelvis
-    height (m), number of THOR contacts, left-foot fz, right-foot fz].
+    Output ``contact_summary`` (8), the entries named in
+    :data:`CONTACT_SUMMARY`: total vertical contact force, the non-foot
+    contact flag, pelvis height, contact count, and per sole the vertical
+    contact force and a contact flag (any contact pair or surface on the
+    sole, whatever its force).
     """
 
     def __init__(self, *, plant, robot_instance, inspector):
@@ -293,7 +308,8 @@ class ContactMonitor(LeafSystem):
             "contact_results", AbstractValue.Make(_empty_contact_results()))
         self._state = self.DeclareVectorInputPort(
             "plant_state", plant.num_multibody_states())
-        self.DeclareVectorOutputPort("contact_summary", 6, self._calc)
+        self.DeclareVectorOutputPort("contact_summary", len(CONTACT_SUMMARY),
+                                     self._calc)
 
     def _body_of_geometry(self, gid):
         return int(self._plant.GetBodyFromFrameId(
@@ -303,6 +319,7 @@ class ContactMonitor(LeafSystem):
         results = self._contacts.Eval(context)
         fz = 0.0
         foot_fz = [0.0, 0.0]
+        foot_touch = [0.0, 0.0]
         non_foot = 0.0
         count = 0
         pairs = []
@@ -328,10 +345,12 @@ class ContactMonitor(LeafSystem):
             fz += f[2]
             if body in self._feet:
                 foot_fz[self._feet[body]] += f[2]
+                foot_touch[self._feet[body]] = 1.0
             else:
                 non_foot = 1.0
         z = self._state.Eval(context)[self._pelvis_z]
-        output.SetFromVector([fz, non_foot, z, count, *foot_fz])
+        output.SetFromVector([fz, non_foot, z, count, *foot_fz,
+                              *foot_touch])
 
 
 def _empty_contact_results():

@@ -17,7 +17,7 @@ from thor_drake import conventions as cv
 
 def push_response_series(result) -> dict:
     """Time series of a run with the whole-body controller."""
-    from thor_drake.control.stand import foot_cop
+    from thor_drake.metrics import foot_cop
     from thor_drake.control.wbc import contact_corners
 
     built, ctx = result.built, result.context
