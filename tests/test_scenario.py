@@ -4,6 +4,7 @@ gets a one-line error naming the problem, exit code 2, and no output files."""
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from thor_drake import cli
@@ -18,18 +19,82 @@ def test_there_are_scenarios():
     assert (REPO / "diagrams" / "stand.yaml") in SCENARIOS
 
 
+def _pelvis_heights(result):
+    """Pelvis height above the ground at every logged sample, and the
+    nominal one (the initial height less the scenario's drop)."""
+    built = result.built
+    s = built.scenario
+    plant = built.info.plant
+    pelvis = plant.GetBodyByName("pelvis")
+    z = result.built.loggers["state"].FindLog(result.context).data()[
+        pelvis.floating_positions_start() + 6]
+    ground = built.info.terrain.height_at(*s.initial.xy_m)
+    return z - ground, z[0] - ground - s.initial.drop_height_m
+
+
+CONTROLLER_SUBSYSTEMS = {
+    "PostureHold": ("joint_position_desired_setpoint",
+                    "joint_stiffness_setpoint"),
+    "WholeBodyQp": ("state_estimator", "stand_behavior", "wbc"),
+}
+
+
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_every_scenario_loads_builds_and_steps(path):
     """Smoke test (the Drake hardware_sim ladder): load, build, simulate
-    0.0625 s; the diagram names the station's subsystems."""
+    0.0625 s.  The diagram has the station, its controller's systems and
+    the instrumentation; the station's setpoint inputs are all driven; the
+    robot stays in one piece: finite state, the pelvis within 3 cm of its
+    start, the torso upright, every joint slower than 10 rad/s."""
     from thor_drake.run import run
 
-    scenario = mut.load_scenario(path)
+    scenario = mut.load_scenario(path, overrides=["metrics.settle_time_s=0"])
     result = run(scenario=scenario, duration=0.0625)
-    assert result.metrics["sim_time_s"] == pytest.approx(0.0625)
-    graphviz = result.built.diagram.GetGraphvizString()
-    for name in ("station", "plant", "sensors"):
-        assert name in graphviz
+    m = result.metrics
+    assert m["sim_time_s"] == pytest.approx(0.0625)
+    built = result.built
+    names = {s.get_name() for s in built.diagram.GetSystems()}
+    expected = {"station", "contact_monitor", "log_state", "log_contact",
+                "log_torque", "log_wrench_left", "log_wrench_right",
+                *CONTROLLER_SUBSYSTEMS[type(scenario.controller).__name__]}
+    assert expected <= names, expected - names
+    inner = {s.get_name() for s in built.station.GetSystems()}
+    assert {"plant", "sensors"} <= inner
+    graph = built.diagram.GetGraphvizString()
+    for port in ("joint_position_desired", "joint_velocity_desired",
+                 "joint_torque_feedforward", "joint_stiffness",
+                 "joint_damping"):
+        assert built.station.GetInputPort(port).size() == 30
+        assert port in graph
+    plant = built.info.plant
+    X = built.loggers["state"].FindLog(result.context).data()
+    assert np.all(np.isfinite(X))
+    height, _ = _pelvis_heights(result)
+    assert np.max(np.abs(height - height[0])) < 0.03
+    v = X[plant.num_positions() + built.info.joint_map.v_index]
+    assert np.max(np.abs(v)) < 10.0
+    assert m["torso_tilt_max_rad"] < 0.05
+    assert m["fell"] is False
+
+
+@pytest.mark.parametrize("name", ["stand.yaml", "stand_double.yaml"])
+def test_short_stand_holds_its_weight_at_the_nominal_height(name):
+    """0.5 s of each controller's stand: after 0.3 s the contact force is
+    the weight within 3% and the pelvis within 2 cm of its nominal height;
+    no joint above half its effort limit."""
+    from thor_drake.run import run
+
+    scenario = mut.load_scenario(REPO / "diagrams" / name,
+                                 overrides=["metrics.settle_time_s=0.3"])
+    result = run(scenario=scenario, duration=0.5)
+    m = result.metrics
+    assert m["steady_state"] is True and m["fell"] is False
+    assert m["contact_force_z_over_weight"] == pytest.approx(1.0, abs=0.03)
+    height, nominal = _pelvis_heights(result)
+    t = result.built.loggers["state"].FindLog(
+        result.context).sample_times()
+    assert np.max(np.abs(height[t >= 0.3] - nominal)) < 0.02
+    assert m["max_torque_ratio"] < 0.5
 
 
 def test_defaults_round_trip_through_yaml():
@@ -135,21 +200,25 @@ def _inlined_animations(html: str) -> int:
 
 
 def test_run_writes_recording_and_metrics(tmp_path, capsys):
-    """The README's main job, shortened: both files written, whole."""
+    """The README's main job, shortened: both files written, whole, and
+    the metrics those of a standing robot."""
     record, metrics = tmp_path / "out.html", tmp_path / "m.json"
     code = cli.main(["run", str(REPO / "diagrams" / "stand.yaml"),
                      "--duration", "0.5", "--record", str(record),
-                     "--metrics", str(metrics)])
+                     "--metrics", str(metrics),
+                     "--set", "metrics.settle_time_s=0.3"])
     assert code == 0
     data = json.loads(metrics.read_text())
     for key in ("sim_time_s", "wall_time_s", "real_time_factor", "fell"):
         assert key in data
     assert data["sim_time_s"] == pytest.approx(0.5)
+    assert data["fell"] is False
+    assert data["contact_force_z_over_weight"] == pytest.approx(1.0,
+                                                                abs=0.03)
     html = record.read_text()
     assert html.rstrip().endswith("</html>")
     assert _inlined_animations(html) == 1
-    assert json.loads(capsys.readouterr().out)["sim_time_s"] == \
-        pytest.approx(0.5)
+    assert json.loads(capsys.readouterr().out) == data
 
 
 def test_schema_reference_is_current():

@@ -430,11 +430,26 @@ def test_bad_input_raises_at_build_time(make, word):
 
 
 def test_good_input_builds():
-    """Negative control for the above: the boundary cases that are fine."""
-    mut.SeaForceController(config=_ctl(kp=0.0, ki=0.0, kd=0.0))
-    mut.SeaForceController(config=_ctl(rate_hz=700.0, notch_hz=340.0))
-    mut.SeaForceController(config=_ctl(notch_enabled=False, rate_hz=400.0,
-                                       derivative_cutoff_hz=50.0))
+    """Negative control for the above: the boundary cases that are fine
+    build a working controller: its ports, its rate, and, with the state at
+    rest, a finite current of the sign of the demanded force."""
+    for cfg in (_ctl(kp=0.0, ki=0.0, kd=0.0),
+                _ctl(rate_hz=700.0, notch_hz=340.0),
+                _ctl(notch_enabled=False, rate_hz=400.0,
+                     derivative_cutoff_hz=50.0)):
+        c = mut.SeaForceController(config=cfg)
+        assert [c.get_input_port(i).get_name()
+                for i in range(c.num_input_ports())] == [
+            "force_desired", "force_measured", "gains"]
+        period = c.GetUniquePeriodicDiscreteUpdateAttribute().period_sec()
+        assert period == pytest.approx(1.0 / cfg.rate_hz)
+        ctx = c.CreateDefaultContext()
+        c.GetInputPort("force_measured").FixValue(ctx, [0.0])
+        for f_d in (100.0, -100.0):
+            c.GetInputPort("force_desired").FixValue(ctx, [f_d])
+            i = c.GetOutputPort("motor_current").Eval(ctx)
+            assert np.all(np.isfinite(i))
+            assert np.sign(i[0]) == np.sign(f_d)
 
 
 # --------------------------------------------------------------------------
