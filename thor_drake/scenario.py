@@ -105,11 +105,22 @@ ActuationConfig = Union[IdealActuation, SeaActuation]
 class JointGains:
     """Joint stiffness (N m/rad) and damping (N m s/rad) per joint group.
 
-    The impedance law runs explicitly at the 500 Hz bus rate, so damping is
-    bounded by the smallest link inertia a joint drives: B T / I must stay
-    well below 2 (T = 2 ms).  The defaults respect that with the feet in the
-    air (foot about ankle: I ~ 0.005 kg m^2; hand about the wrist yaw axis
-    ~ 0.0004 kg m^2, hence the soft wrists).
+    The impedance law runs explicitly at the 500 Hz bus rate (T = 2 ms) and
+    its torque is held over the plant steps in between, so each joint mode
+    needs B T / I and K T^2 / I well below the explicit-update limits (a
+    pure damper diverges at B T / I = 2).  I is the effective inertia the
+    joint drives with the other joints free, 1 / (M^-1)_ii of the plant's
+    mass matrix, which can be far below the locked-joint diagonal M_ii.
+    At the nominal crouch, arms hanging, base free (docs/metrics.md):
+
+    - shoulder yaw: I = 0.0035 kg m^2 (M_ii = 0.030), hence its own group;
+      the arm damping of 3 gave B T / I = 1.7 and a 120 Hz limit cycle at
+      the 40 N m effort limit with the wrist yaw.  0.5 gives 0.29.
+    - wrist yaw: I = 0.00064 kg m^2, B T / I = 0.16, K T^2 / I = 0.03.
+    - ankle roll: I = 0.0031 kg m^2 with the foot in the air, B T / I =
+      1.3 and K T^2 / I = 1.0: stable, but the least margin; on the ground
+      the ankle drives the whole robot.
+    - every other joint: B T / I <= 0.65, K T^2 / I <= 0.5.
     """
     hip_yaw_stiffness: float = 1000.0
     hip_yaw_damping: float = 10.0
@@ -119,8 +130,10 @@ class JointGains:
     ankle_damping: float = 2.0
     waist_stiffness: float = 1000.0
     waist_damping: float = 20.0
-    arm_stiffness: float = 150.0
+    arm_stiffness: float = 150.0       # shoulder pitch/roll, elbow
     arm_damping: float = 3.0
+    shoulder_yaw_stiffness: float = 150.0
+    shoulder_yaw_damping: float = 0.5
     wrist_stiffness: float = 5.0
     wrist_damping: float = 0.05
     head_stiffness: float = 20.0
@@ -177,16 +190,41 @@ class VisualizationConfig:
 
 @dc.dataclass
 class MetricsConfig:
-    """Run metrics.
+    """Run metrics (every metric is defined in docs/metrics.md).
+
+    THOR has fallen (``fell``) at the first sample where any of the fall
+    criteria holds: a THOR body other than a sole touches the world, the
+    pelvis is outside [``fall_pelvis_height_min_m``,
+    ``fall_pelvis_height_max_m``] above the terrain under it, the torso
+    tilts more than ``fall_torso_tilt_rad`` from vertical, or, after the
+    first touchdown, no sole touches anything for more than
+    ``fall_airborne_s``.
 
     Attributes:
-        fall_pelvis_height_m: ``fell`` when the pelvis drops below this
-            height above the initial ground height (m).
-        sample_period_s: metrics sampling period (s).
-        settle_time_s: metrics that describe steady state ignore the time
-            before this (s).
+        fall_pelvis_height_min_m: lowest pelvis height above the terrain
+            under it (m); 0.5 m is well below the nominal crouch's 0.78 m
+            and above a kneeling THOR.
+        fall_pelvis_height_max_m: highest pelvis height above the terrain
+            under it (m); 1.2 m is above THOR's straight-legged stand
+            (about 0.95 m) plus a 0.2 m hop.
+        fall_torso_tilt_rad: largest angle between the torso's z axis and
+            the vertical (rad); 45 deg, beyond any posture the stand and
+            push-recovery behaviours command.
+        fall_airborne_s: longest time with neither sole in contact (s),
+            counted after the first touchdown; 0.2 s is longer than any
+            bounce of a drop onto the ground.  At least
+            ``sample_period_s``.
+        sample_period_s: metrics sampling period (s); 10 ms resolves the
+            fall criteria and the 150 Hz controller's steady state.
+        settle_time_s: metrics that describe steady state use the samples
+            from this time on, the others (landing) the samples before
+            (s).  A run must be longer than this by one sample period, or
+            have duration 0 (build only: steady-state metrics null).
     """
-    fall_pelvis_height_m: float = 0.5
+    fall_pelvis_height_min_m: float = 0.5
+    fall_pelvis_height_max_m: float = 1.2
+    fall_torso_tilt_rad: float = math.pi / 4
+    fall_airborne_s: float = 0.2
     sample_period_s: float = 0.01
     settle_time_s: float = 1.0
 
@@ -295,9 +333,32 @@ def validate(s: Scenario) -> Scenario:
             raise ThorInputError("push.force_n must be [x, y, z]")
     _positive("visualization.publish_period_s",
               s.visualization.publish_period_s)
-    _positive("metrics.sample_period_s", s.metrics.sample_period_s)
-    _nonnegative("metrics.settle_time_s", s.metrics.settle_time_s)
+    _validate_metrics(s.metrics)
     return s
+
+
+def _validate_metrics(m: MetricsConfig) -> None:
+    _positive("metrics.sample_period_s", m.sample_period_s)
+    _nonnegative("metrics.settle_time_s", m.settle_time_s)
+    _nonnegative("metrics.fall_pelvis_height_min_m",
+                 m.fall_pelvis_height_min_m)
+    _positive("metrics.fall_pelvis_height_max_m", m.fall_pelvis_height_max_m)
+    if not m.fall_pelvis_height_max_m > m.fall_pelvis_height_min_m:
+        raise ThorInputError(
+            "metrics.fall_pelvis_height_max_m must be greater than "
+            f"metrics.fall_pelvis_height_min_m, got "
+            f"{m.fall_pelvis_height_max_m!r} <= "
+            f"{m.fall_pelvis_height_min_m!r}")
+    if not (math.isfinite(m.fall_torso_tilt_rad)
+            and 0 < m.fall_torso_tilt_rad <= math.pi):
+        raise ThorInputError("metrics.fall_torso_tilt_rad must be in "
+                             f"(0, pi], got {m.fall_torso_tilt_rad!r}")
+    _positive("metrics.fall_airborne_s", m.fall_airborne_s)
+    if m.fall_airborne_s < m.sample_period_s:
+        raise ThorInputError(
+            f"metrics.fall_airborne_s ({m.fall_airborne_s!r} s) must be at "
+            "least metrics.sample_period_s "
+            f"({m.sample_period_s!r} s): the samples cannot resolve it")
 
 
 def load_scenario(filename=None, *, text=None, overrides=()) -> Scenario:
