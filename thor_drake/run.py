@@ -12,11 +12,12 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 
 from thor_drake.builder import build_diagram, set_initial_conditions
-from thor_drake.io import check_writable, write_atomic, write_json
+from thor_drake.io import check_outputs, write_atomic, write_json
+from thor_drake.metrics import GRAVITY, check_duration, compute_metrics
 from thor_drake.scenario import Scenario
 from thor_drake.station import quiet_drake_warnings
 
-GRAVITY = 9.81
+__all__ = ["GRAVITY", "RunResult", "compute_metrics", "make_meshcat", "run"]
 
 
 def make_meshcat():
@@ -26,56 +27,6 @@ def make_meshcat():
     params = MeshcatParams()
     params.host = "localhost"
     return Meshcat(params)
-
-
-def compute_metrics(built, root_context, wall_time_s: float) -> dict:
-    """Metrics over the logged run (true state: a cheat, for metrics)."""
-    s = built.scenario
-    plant = built.info.plant
-    contact = built.loggers["contact"].FindLog(root_context)
-    t = contact.sample_times()
-    data = contact.data()
-    sim_time = root_context.get_time()
-    mass = plant.CalcTotalMass(plant.CreateDefaultContext(),
-                               [built.info.robot_instance])
-    weight = mass * GRAVITY
-    ground = built.info.terrain.height_at(*s.initial.xy_m)
-    pelvis_z = data[2] - ground if data.size else np.array([])
-    fell_height = bool(np.any(pelvis_z < s.metrics.fall_pelvis_height_m))
-    fell_contact = bool(np.any(data[1] > 0.5)) if data.size else False
-    settled = t >= min(s.metrics.settle_time_s, 0.5 * sim_time)
-    fz = data[0, settled] if data.size else np.array([])
-    metrics = {
-        "scenario_terrain": type(s.terrain).__name__,
-        "sim_time_s": float(sim_time),
-        "wall_time_s": float(wall_time_s),
-        "real_time_factor": float(sim_time / wall_time_s)
-        if wall_time_s > 0 else None,
-        "fell": fell_height or fell_contact,
-        "fell_reason": ("pelvis_low" if fell_height else
-                        "non_foot_contact" if fell_contact else None),
-        "total_mass_kg": float(mass),
-        "contact_force_z_mean_n": float(np.mean(fz)) if fz.size else None,
-        "contact_force_z_over_weight": float(np.mean(fz) / weight)
-        if fz.size else None,
-        "pelvis_height_min_m": float(np.min(pelvis_z)) if data.size else None,
-        "pelvis_height_final_m": float(pelvis_z[-1]) if data.size else None,
-        "rejected_setpoints": int(built.station.GetOutputPort(
-            "rejected_setpoints").Eval(
-                built.station.GetMyContextFromRoot(root_context))[0]),
-    }
-    from thor_drake.control.stand import controller_metrics
-
-    metrics.update(controller_metrics(built, root_context))
-    from thor_drake.control.walk_metrics import walk_metrics
-
-    metrics.update(walk_metrics(built, root_context))
-    torque = built.loggers["torque"].FindLog(root_context).data()
-    if torque.size:
-        limit = built.info.joint_map.effort
-        metrics["max_torque_ratio"] = float(np.max(
-            np.abs(torque) / limit[:, None]))
-    return metrics
 
 
 @dataclass
@@ -88,33 +39,56 @@ class RunResult:
 
 def run(*, scenario: Scenario, duration: float = None, record: str = None,
         metrics_path: str = None, realtime_rate: float = 0.0,
-        graphviz: str = None) -> RunResult:
+        graphviz: str = None, graphviz_only: bool = False) -> RunResult:
     """Simulates ``scenario``; returns its metrics and the diagram.
 
     Args:
         scenario: a loaded, validated Scenario.
-        duration: overrides ``scenario.simulation_duration`` (s).
+        duration: overrides ``scenario.simulation_duration`` (s): 0
+            (build only) or at least ``metrics.settle_time_s`` plus one
+            ``metrics.sample_period_s``, else ThorInputError.
         record: path of a standalone Meshcat HTML recording to write.
         metrics_path: path of the metrics JSON to write.
         realtime_rate: Simulator target real-time rate (0 = as fast as
             possible).
         graphviz: path of the diagram's Graphviz (dot) description to
             write.
+        graphviz_only: write ``graphviz`` right after the diagram is
+            built and return without simulating (``metrics`` and
+            ``context`` of the result are None).
 
-    Output files are written whole at the end, or not at all.
+    Output files are written whole at the end, or not at all: a run that
+    fails writes none of them.  Paths are checked before any work.
     """
-    for path in (record, metrics_path, graphviz):
-        if path is not None:
-            check_writable(path)
+    if graphviz_only:
+        from thor_drake.errors import ThorInputError
+
+        if graphviz is None:
+            raise ThorInputError("--graphviz-only needs --graphviz OUT.dot")
+        for option, path in (("--record", record),
+                             ("--metrics", metrics_path)):
+            if path is not None:
+                raise ThorInputError(
+                    f"--graphviz-only runs no simulation, so {option} "
+                    "would not be written; drop one of them")
+    check_outputs({"--record": record, "--metrics": metrics_path,
+                   "--graphviz": graphviz})
+    name = "simulation_duration" if duration is None else "duration"
     duration = scenario.simulation_duration if duration is None else duration
     if not np.isfinite(duration) or duration < 0:
         from thor_drake.errors import ThorInputError
 
         raise ThorInputError(f"duration must be >= 0, got {duration}")
+    if not graphviz_only:
+        check_duration(scenario, duration, name=name)
     meshcat = make_meshcat() if record else None
     built = build_diagram(scenario, meshcat=meshcat)
+    dot = None
     if graphviz is not None:
-        write_atomic(graphviz, built.diagram.GetGraphvizString(max_depth=2))
+        dot = built.diagram.GetGraphvizString(max_depth=2)
+    if graphviz_only:
+        write_atomic(graphviz, dot)
+        return RunResult(metrics=None, built=built, context=None)
     with quiet_drake_warnings():
         simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
@@ -137,4 +111,6 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
         write_atomic(record, meshcat.StaticHtml())
     if metrics_path is not None:
         write_json(metrics_path, metrics)
+    if dot is not None:
+        write_atomic(graphviz, dot)
     return RunResult(metrics=metrics, built=built, context=context)
