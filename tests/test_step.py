@@ -141,8 +141,10 @@ def test_walk_config_errors_name_the_key():
         mut.validate_walk(mut.Walk())
     with pytest.raises(ThorInputError,
                        match="controller.behavior.touchdown_force_high_n"):
-        mut.validate_walk(mut.Walk(plan="x.yaml",
+        mut.validate_walk(mut.Walk(plan=str(PLAN),
                                    touchdown_force_high_n=1.0))
+    with pytest.raises(ThorInputError, match="x.yaml"):
+        mut.validate_walk(mut.Walk(plan="x.yaml"))
 
 
 def test_sub_plan_keeps_remaining_steps_and_gaps():

@@ -85,7 +85,7 @@ def test_rejected_plan_fails_before_the_simulation(tmp_path, capsys):
         "steps:\n  - {foot: left, pose: [2.0, 0.1, 0.0, 0.0], "
         "duration_s: 3.0, double_support_s: 1.0}\n")
     code = main(["run", str(WALK), "--set",
-                 f"controller.behavior.plan={bad}", "--duration", "0.1"])
+                 f"controller.behavior.plan={bad}", "--duration", "0"])
     assert code == 2
     err = capsys.readouterr().err
     assert "far.yaml" in err and "too long" in err
@@ -100,7 +100,7 @@ def test_walk_scenario_plan_path_is_relative_to_the_file():
 
 def test_missing_plan_is_an_input_error(capsys):
     code = main(["run", str(WALK), "--set",
-                 "controller.behavior.plan=nope.yaml", "--duration", "0.1"])
+                 "controller.behavior.plan=nope.yaml", "--duration", "0"])
     assert code == 2
     assert "nope.yaml" in capsys.readouterr().err
 

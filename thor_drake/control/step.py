@@ -167,6 +167,7 @@ def validate_walk(w: Walk) -> Walk:
         bad("swing_xy_fraction", "in [0.1, 1]", w.swing_xy_fraction)
     if w.preview_steps < 0:
         bad("preview_steps", ">= 0", w.preview_steps)
+    load_walk_plan(w)      # a missing or invalid plan file fails here
     return w
 
 
