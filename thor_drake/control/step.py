@@ -89,10 +89,11 @@ class Walk:
             0.05-0.1 m/s of soft-landing walking controllers.
         touchdown_force_low_n: normal force of the swing sole's F/T sensor,
             less its value in the air, above which contact counts when the
-            CoP is inside the sole (N).  20 N is 20x the sensor noise (1 N
-            RMS) and 3% of THOR's weight: the compliant swing task (Table
-            3.1 gains) presses a landed foot into the ground slowly, so a
-            high threshold would add latency.
+            CoP is inside the sole (N).  8 N is 8x the sensor noise (1 N
+            RMS; the sole's own inertial load in swing is below 1 N) and
+            1.4% of THOR's weight: the compliant swing task (Table 3.1
+            gains) presses a landed foot into the ground at some 15 N per
+            0.1 s, so a higher threshold adds latency (20 N: 100 ms).
         touchdown_force_high_n: normal force above which contact counts
             without the CoP check (N).
         touchdown_filter_ticks: consecutive controller ticks the contact
@@ -123,12 +124,12 @@ class Walk:
     unload_s: float = 0.3
     load_s: float = 0.1
     touchdown_speed_m_s: float = 0.075
-    touchdown_force_low_n: float = 20.0
-    touchdown_force_high_n: float = 80.0
+    touchdown_force_low_n: float = 8.0
+    touchdown_force_high_n: float = 40.0
     touchdown_filter_ticks: int = 2
     touchdown_min_swing_fraction: float = 0.5
     late_touchdown_limit_m: float = 0.05
-    touchdown_depth_m: float = 0.01
+    touchdown_depth_m: float = 0.005
     swing_xy_fraction: float = 0.8
     touchdown_on_time_s: float = 0.1
     plan_match_tolerance_m: float = 0.03
