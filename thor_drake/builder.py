@@ -116,22 +116,44 @@ def add_instrumentation(builder, station, info: StationInfo,
     return loggers
 
 
-def add_meshcat(builder, station, scenario: Scenario, meshcat):
+def add_meshcat(builder, station, info: StationInfo, scenario: Scenario,
+                meshcat):
+    """Meshcat drawing: geometry, contact forces, the camera and the push.
+
+    The camera follows the pelvis and the push is drawn as an arrow while
+    it acts (:mod:`thor_drake.viz.recording`); both read the true plant
+    state (a cheat port, for visualization only).
+    """
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
     from pydrake.multibody.meshcat import (ContactVisualizer,
                                            ContactVisualizerParams)
 
+    from thor_drake.viz import recording
+
+    period = scenario.visualization.publish_period_s
+    recording.prepare_scene(meshcat)
     params = MeshcatVisualizerParams()
-    params.publish_period = scenario.visualization.publish_period_s
+    params.publish_period = period
     MeshcatVisualizer.AddToBuilder(
         builder, station.GetOutputPort("query_object"), meshcat, params)
     if scenario.visualization.show_contact_forces:
         cparams = ContactVisualizerParams()
-        cparams.publish_period = scenario.visualization.publish_period_s
+        cparams.publish_period = period
         cparams.newtons_per_meter = 600.0
         ContactVisualizer.AddToBuilder(
             builder, station.GetOutputPort("contact_results"),
             station.GetOutputPort("query_object"), meshcat, cparams)
+    overlays = [("camera", recording.FollowCamera(
+        plant=info.plant, meshcat=meshcat, period_s=period,
+        robot_instance=info.robot_instance))]
+    if scenario.push is not None:
+        overlays.append(("push_arrow", recording.PushArrow(
+            plant=info.plant, meshcat=meshcat, push=scenario.push,
+            period_s=period, robot_instance=info.robot_instance)))
+    for name, system in overlays:
+        builder.AddSystem(system).set_name(f"meshcat_{name}")
+        builder.Connect(station.GetOutputPort("plant_state_true"),
+                        system.get_input_port())
 
 
 def build_diagram(scenario: Scenario, *, meshcat=None) -> BuiltDiagram:
@@ -142,7 +164,7 @@ def build_diagram(scenario: Scenario, *, meshcat=None) -> BuiltDiagram:
     add_controller(builder, station, scenario, info)
     loggers = add_instrumentation(builder, station, info, scenario)
     if meshcat is not None:
-        add_meshcat(builder, station, scenario, meshcat)
+        add_meshcat(builder, station, info, scenario, meshcat)
     diagram = builder.Build()
     diagram.set_name("thor")
     return BuiltDiagram(diagram=diagram, station=station, info=info,

@@ -4,6 +4,7 @@
 run`` calls; tests import it directly.
 """
 
+import logging
 import time
 from dataclasses import dataclass
 
@@ -19,13 +20,27 @@ from thor_drake.station import quiet_drake_warnings
 GRAVITY = 9.81
 
 
-def make_meshcat():
-    """A Meshcat bound to localhost only (Drake's default binds '*')."""
+def make_meshcat(*, quiet: bool = True):
+    """A Meshcat bound to localhost only (Drake's default binds '*').
+
+    Args:
+        quiet: drop the "Meshcat listening for connections at ..." info
+            line that Drake logs on construction (for file recordings,
+            where no browser connects); warnings still show.
+    """
     from pydrake.geometry import Meshcat, MeshcatParams
 
     params = MeshcatParams()
     params.host = "localhost"
-    return Meshcat(params)
+    if not quiet:
+        return Meshcat(params)
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(max(level, logging.WARNING))
+    try:
+        return Meshcat(params)
+    finally:
+        logger.setLevel(level)
 
 
 def compute_metrics(built, root_context, wall_time_s: float) -> dict:
@@ -119,11 +134,12 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
                                    RandomGenerator(scenario.random_seed))
     set_initial_conditions(built, context)
     simulator.set_target_realtime_rate(realtime_rate)
-    simulator.Initialize()
     if meshcat is not None:
+        # Before Initialize, so that the t = 0 frame is recorded too.
         meshcat.StartRecording(
             frames_per_second=1.0 / scenario.visualization.publish_period_s,
             set_visualizations_while_recording=True)
+    simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
     wall = time.perf_counter() - start
@@ -131,7 +147,9 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
     if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-        write_atomic(record, meshcat.StaticHtml())
+        from thor_drake.viz.recording import static_html
+
+        write_atomic(record, static_html(meshcat))
     if metrics_path is not None:
         write_json(metrics_path, metrics)
     return RunResult(metrics=metrics, built=built, context=context)
