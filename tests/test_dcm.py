@@ -1,4 +1,4 @@
-"""Physics checks of the time-varying DCM planner and tracker (issue 5).
+"""Physics checks of the time-varying DCM planner and tracker (Ch. 4).
 
 Oracles: scipy's DOP853 integration of the continuous equations
 (eqs. 4.16, 4.17), the closed-form solution of eq. 4.2 for a piecewise

@@ -124,7 +124,7 @@ def test_negative_duration_flag(capsys):
 
 def _inlined_animations(html: str) -> int:
     """Counts the inlined Meshcat commands that carry an animation: the
-    static page embeds each command as base64 msgpack (PYDRAKE_NOTES sec. 1)
+    static page embeds each command as base64 msgpack
     and has none without PublishRecording()."""
     import base64
     import re

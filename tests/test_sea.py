@@ -1,4 +1,4 @@
-"""SEA actuator layer (issue 3): each test is a figure or table of the
+"""SEA actuator layer: each test is a figure or table of the
 dissertation (Hopkins 2014, Sec. 2.4, 2.5.1, 3.6.1)."""
 
 import dataclasses

@@ -1,4 +1,4 @@
-"""Chapter 3's stand tests through the SEA chain (issue 6's second pass):
+"""Chapter 3's stand tests through the SEA chain:
 the whole-body QP's setpoints reach the legs over the bus, through joint
 impedance, the force loop and the series elastic actuators."""
 

@@ -46,7 +46,7 @@ def test_centroidal_momentum_matrix_matches_plant_momentum(cm):
         h = np.concatenate([L.rotational(), L.translational()])
         assert np.linalg.norm(t.A @ x[cm.nq:] - h) <= 1e-9 * max(
             1.0, np.linalg.norm(h))
-        # Linear rows: m * J_com (PYDRAKE_NOTES Sec. 4).
+        # Linear rows: m * J_com.
         from pydrake.multibody.tree import JacobianWrtVariable
         Jcom = p.CalcJacobianCenterOfMassTranslationalVelocity(
             ctx, JacobianWrtVariable.kV, p.world_frame(), p.world_frame())

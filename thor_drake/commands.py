@@ -1,4 +1,4 @@
-"""Subcommands of the Foundation: ``run`` and ``bench``."""
+"""Subcommands ``run`` and ``bench``."""
 
 import json
 import sys

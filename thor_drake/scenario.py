@@ -131,8 +131,8 @@ class JointGains:
 class PostureHold:
     """Holds the initial posture with constant joint impedance setpoints.
 
-    The plant check of the Foundation: no balance control, only stiff
-    joints through the station's setpoint ports (zero feedforward).
+    A plant check: no balance control, only stiff joints through the
+    station's setpoint ports (zero feedforward).
 
     Attributes:
         gains: joint impedance gains.

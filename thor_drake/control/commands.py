@@ -256,7 +256,7 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
         t_solve.append(t3 - t2)
         t_tick.append(t3 - t0)
         # Reference: the identical QP with quadprog (building its
-        # constraint matrix included, as in PYDRAKE_NOTES Sec. 5).
+        # constraint matrix included).
         m = core.qp.dense_matrices()
         t4 = time.perf_counter()
         ok, z, _ = reference.solve(*m)

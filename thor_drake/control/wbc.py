@@ -23,7 +23,8 @@ proxsuite / quadprog solvers fed from the program's own matrices).
 
 Centroidal momentum (Drake order h = [k; l] about the CoM, world axes):
 A = X M[0:6, :] with X = [[I, -[r]x], [0, I]], r = p_com - p_pelvis
-(PYDRAKE_NOTES Sec. 4), and Adot v = X (C(q, v) v)[0:6]: the rate of the
+(equal to Drake's CalcSpatialMomentumInWorldAboutPoint), and
+Adot v = X (C(q, v) v)[0:6]: the rate of the
 centroidal momentum at qdd = 0 is the total external wrench needed, i.e. the
 top six rows of the equations of motion shifted to the CoM.  So eq. 3.13 is
 exactly the floating-base rows of eq. 3.1 and the eq. 3.18 torques are the
