@@ -164,7 +164,7 @@ def static_deficit_bound(cfg, mass):
     |rho|^2 / F^2 is largest when one pyramid edge carries everything
     (rho = F sqrt(1 + mu^2)), so a priori
     (m g - F) / (m g) <= lambda_rho (1 + mu^2) / w_l
-    (1.4e-7 for the defaults), plus the solver's equality tolerance
+    (1.4e-5 for the defaults), plus the solver's equality tolerance
     eps_abs / (m g) + eps_rel.
     """
     mu = cfg.friction_coefficient

@@ -110,6 +110,15 @@ class JointGains:
     well below 2 (T = 2 ms).  The defaults respect that with the feet in the
     air (foot about ankle: I ~ 0.005 kg m^2; hand about the wrist yaw axis
     ~ 0.0004 kg m^2, hence the soft wrists).
+
+    Attributes:
+        hip_yaw_stiffness, hip_yaw_damping: hip yaw joints.
+        leg_stiffness, leg_damping: hip roll, hip pitch and knee.
+        ankle_stiffness, ankle_damping: ankle pitch and roll.
+        waist_stiffness, waist_damping: waist yaw and pitch.
+        arm_stiffness, arm_damping: shoulders and elbows.
+        wrist_stiffness, wrist_damping: wrists (soft: see above).
+        head_stiffness, head_damping: neck yaw and pitch.
     """
     hip_yaw_stiffness: float = 1000.0
     hip_yaw_damping: float = 10.0

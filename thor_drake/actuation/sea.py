@@ -87,26 +87,33 @@ class SeaConfig:
             so the 249/340 Hz notches fit below Nyquist, and a whole multiple
             of the 400 Hz sysid sampling and the 500 Hz bus).
         spring_stiffness: k_S [N/m], Table 2.2 (655 N/mm).
-        omega_n_hz, zeta, k_f: locked-end natural frequency [Hz], damping
-            ratio and motor force constant [N/A], Table 2.3 empirical column.
-            M_EQ = k_S / omega_n^2 and b_M = 2 zeta sqrt(k_S M_EQ) follow.
+        omega_n_hz: locked-end natural frequency [Hz], Table 2.3
+            empirical column.  M_EQ = k_S / omega_n^2 and
+            b_M = 2 zeta sqrt(k_S M_EQ) follow.
+        zeta: locked-end damping ratio [-], Table 2.3 empirical column.
+        k_f: motor force constant [N/A], Table 2.3 empirical column.
         friction_enabled: transmission friction on the motor-side mass.
         static_friction: breakaway force [N] (Sec. 3.6.1: ~200 N stiction).
         coulomb_friction: kinetic force [N] at speed.
         stribeck_velocity: v_s [m/s] of the smooth band: kinetic friction is
             F_c + (F_s - F_c) exp(-(v/v_s)^2), so it falls continuously from
             the breakaway value at rest to Coulomb above a few v_s.
-        saturation_enabled, current_limit: amplifier limit [A] (+-10 A).
+        saturation_enabled: clamp the motor current at ``current_limit``.
+        current_limit: amplifier limit [A] (+-10 A, Sec. 2.4.2).
         quantization_enabled: 12-bit load-cell ADC and encoder counts.
-        noise_enabled, load_cell_noise_rms: additive Gaussian load-cell noise
-            [N RMS]; seeded by ``seed`` (counter-based Philox RNG, the step
-            counter is discrete state, so runs are reproducible).
+        noise_enabled: additive Gaussian load-cell noise on.
+        load_cell_noise_rms: that noise [N RMS]; seeded by ``seed``
+            (counter-based Philox RNG, the step counter is discrete state,
+            so runs are reproducible).
         load_cell_full_scale: +-4450 N (Futek LCM-200, 1000 lbf).
         adc_bits: 12 (Sec. 2.3.2).
         encoder_counts_per_rev: 8192 counts per motor revolution (assumed:
             2048-line quadrature encoder x4).
-        ball_screw_pitch, pulley_ratio: gamma [m], b, eq. 2.12 / Table 2.2.
+        ball_screw_pitch: gamma [m], eq. 2.12 / Table 2.2.
+        pulley_ratio: b [-], eq. 2.12 / Table 2.2.
         encoder_offset: C [m] of eq. 2.12: theta = 2 pi b (l_M - C) / gamma.
+        seed: seed of the load-cell noise of a standalone SeaBank (in a
+            scenario, ``random_seed`` seeds it and this is ignored).
         discretisation: motor-side integrator with F and l(q) held over the
             step.  "symplectic_euler" (default): velocity first, position
             with the new velocity; coupled to a joint load integrated the
@@ -213,13 +220,19 @@ class SeaForceControllerConfig:
             run time without touching any filter or DOB state.
         derivative_cutoff_hz: omega_c of the derivative filter (50 Hz).
         feedforward_enabled: unity feedforward f_d / k_f,nominal.
-        notch_enabled, notch_hz, notch_q: eq. 2.18 on FF+FB; one frequency
-            per actuator (None = leg defaults for N = 12, else all 249 Hz).
+        notch_enabled: the eq. 2.18 notch on feedforward + feedback.
+        notch_hz: notch frequency [Hz] per actuator, or one for all (None:
+            the leg defaults for N = 12, else 249 Hz for all).
+        notch_q: notch quality factor [-].
         dob_enabled: disturbance observer (eq. 2.19).
         dob_cutoff_hz: Q_d Butterworth corner (30 Hz).
-        dob_guard_enabled, dob_guard_fraction: DOB feedback is dropped on
-            any tick where the demand with it would exceed 95 % of the limit.
-        nominal_omega_n_hz, nominal_zeta, nominal_k_f: P_n, Table 2.3.
+        dob_guard_enabled: drop the DOB feedback on any tick where the
+            demand with it would exceed ``dob_guard_fraction`` of the limit.
+        dob_guard_fraction: that fraction of ``current_limit`` [-] (0.95).
+        nominal_omega_n_hz: natural frequency [Hz] of the nominal plant P_n
+            (Table 2.3).
+        nominal_zeta: damping ratio [-] of P_n (Table 2.3).
+        nominal_k_f: force constant [N/A] of P_n (Table 2.3).
         current_limit: +-10 A demand limit.
         anti_windup: conditional integration while the demand saturates.
     """

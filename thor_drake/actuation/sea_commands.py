@@ -28,10 +28,26 @@ import numpy as np
 from thor_drake.errors import ThorInputError
 
 
+#: ``thor-drake sea --help`` text (plain: argparse prints it verbatim).
+SEA_DESCRIPTION = (
+    "SEA actuator figures. 'sea bode' linearizes the locked-ends SEA (open "
+    "loop: current -> force) or its force loop (force_desired -> spring "
+    "force) with friction, noise, quantization and saturation off, and "
+    "reports omega_n_hz, zeta and dc_gain_n_per_a (open loop) or "
+    "bandwidth_hz, peak_db, peak_hz, the analytic eqs. 2.16-2.19 bandwidth "
+    "and the loop margins (closed loop). 'sea sysid' runs the Sec. 2.4.1 "
+    "experiment in simulation: chirp + 150 Hz band-limited noise (2.5 A "
+    "open loop / 100 N closed loop), ends locked, load cell sampled at "
+    "400 Hz, H1 estimate; it reports omega_n_hz, zeta and "
+    "dc_gain_n_per_a from a second-order fit (open loop) or bandwidth_hz, "
+    "peak_db and peak_hz (closed loop). Noise and quantization are on; "
+    "friction only with --friction.")
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "sea", help="SEA actuator: Bode figures and system identification",
-        description=__doc__)
+        description=SEA_DESCRIPTION)
     sub = p.add_subparsers(dest="sea_command", metavar="SUBCOMMAND")
     sub.required = True
 

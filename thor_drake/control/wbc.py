@@ -113,11 +113,31 @@ class WbcWeights:
       task of their own; 1e-4 against the 1e4 contact weight and the 10 N^-2
       momentum weight (with A entries ~ 60 kg m) keeps the bias on any task
       below 1e-6 of its weight.
-    * ``rho_regularization`` 1e-6 N^-2: spreads the contact forces over the
+    * ``rho_regularization`` 1e-4 N^-2: spreads the contact forces over the
       corners (the internal force distribution is otherwise free).  At a
-      static state it lowers the net normal force by a relative
-      lambda_rho (1 + mu^2) / (N_b w_l) (N_b = 32 bases, w_l = 10), i.e.
-      4e-9 (tests/test_wbc.py derives and checks it).
+      static state it lowers the net normal force by at most a relative
+      lambda_rho (1 + mu^2) / w_l, i.e. 1.4e-5 (tests/test_wbc.py derives
+      and checks the bound).
+
+    Attributes:
+        linear_momentum: weight of the linear momentum rate task (l_dot,
+            N), Table 3.1.
+        angular_momentum: weight of the angular momentum rate task (k_dot,
+            N m), Table 3.1.
+        arms: weight of the arm joint tasks, Table 3.1.
+        waist: weight of the waist joint tasks, Table 3.1.
+        head: weight of the neck joint tasks (the arm weight; not in
+            Table 3.1).
+        contact_points: weight of the contact-point acceleration tasks
+            (zero acceleration of the loaded sole corners), Table 3.1.
+        swing_foot_linear: weight of the swing sole position task,
+            Table 3.1.
+        swing_foot_angular: weight of the swing sole orientation task,
+            Table 3.1.
+        pelvis_angular: weight of the pelvis orientation task, Table 3.1.
+        qdd_regularization: lambda_qdd of eq. 3.12 [(rad/s^2)^-2] (see
+            above).
+        rho_regularization: lambda_rho of eq. 3.12 [N^-2] (see above).
     """
     linear_momentum: float = 10.0      # Table 3.1 (l_dot, N)
     angular_momentum: float = 1.0      # Table 3.1 (k_dot, N m)
@@ -139,6 +159,23 @@ class WbcGains:
     diag(100, 100, 100), pelvis angular diag(50, 50, 30)).  The head takes
     the arm gains (not in Table 3.1).  Contact points: K = B = 0
     (Table 3.1), i.e. desired acceleration zero.
+
+    Joint-space gains are per joint, [1/s^2] for kp and [1/s] for kd;
+    Cartesian ones are per world axis [x, y, z] (ki: [1/s^3]).
+
+    Attributes:
+        arms_kp, arms_kd: arm joint PD gains (eq. 3.22), Table 3.1.
+        waist_kp, waist_kd: waist joint PD gains, Table 3.1.
+        head_kp, head_kd: neck joint PD gains (the arm gains).
+        swing_foot_kp_linear, swing_foot_kd_linear, swing_foot_ki_linear:
+            swing sole position PID gains (eq. 3.21), Table 3.1 and
+            Sec. 3.7.
+        swing_foot_kp_angular, swing_foot_kd_angular, swing_foot_ki_angular:
+            swing sole orientation PID gains, Table 3.1 and Sec. 3.7.
+        pelvis_kp_angular, pelvis_kd_angular, pelvis_ki_angular: pelvis
+            orientation PID gains, Table 3.1 and Sec. 3.7.
+        integral_limit: anti-windup clamp of every integral state of the
+            error over time (m s for positions, rad s for orientations).
     """
     arms_kp: float = 15.0
     arms_kd: float = 10.0
@@ -178,6 +215,15 @@ class LowLevelGains:
     B <= 1 gives 0.4), the wrist and head ~ 0.002 kg m^2.  Stiffness is
     zero: the QP torque does the work (Sec. 3.6.1: "low-gain velocity
     feedback").
+
+    Attributes:
+        leg_damping: B of hip yaw, roll, pitch and knee (N m s/rad).
+        ankle_damping: B of the ankle pitch and roll (N m s/rad).
+        waist_damping: B of the waist joints (N m s/rad).
+        arm_damping: B of the shoulder and elbow joints (N m s/rad).
+        wrist_damping: B of the wrist joints (N m s/rad).
+        head_damping: B of the neck joints (N m s/rad).
+        stiffness: K of every joint (N m/rad); 0, see above.
     """
     leg_damping: float = 5.0       # hip yaw/roll/pitch, knee
     ankle_damping: float = 1.0
