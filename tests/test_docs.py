@@ -186,3 +186,59 @@ def test_sea_sysid_ten_percent_figure_matches_the_command(capsys):
     out = _run_cli(command, capsys)
     assert f"{out['bandwidth_hz']:.2f}" == bw
     assert f"{out['peak_db']:.2f}" == peak
+
+
+# --------------------------------------------------------------------------
+# README: the block diagram and the scenario table match what ships.
+# --------------------------------------------------------------------------
+
+README = REPO / "README.md"
+
+
+def _system_types(diagram):
+    out = set()
+    for system in diagram.GetSystems():
+        out.add(type(system).__name__)
+        if hasattr(system, "GetSystems"):
+            out |= _system_types(system)
+    return out
+
+
+def _controller_box():
+    """(names drawn as always wired, names drawn as optional)."""
+    text = README.read_text()
+    block = text[text.index("```\n scenario YAML"):]
+    block = block[:block.index("```", 4)]
+    box = block[block.index("controller: !WholeBodyQp"):]
+    box = box[box.index("\n") + 1:box.index("\n +---")]
+    camel = r"\b[A-Z][a-z]+(?:[A-Z][a-z]+)+\b"
+    always, optional = set(), set()
+    for line in box.splitlines():
+        names = set(re.findall(camel, line))
+        (optional if "[" in line else always).update(names)
+    return always, optional
+
+
+def test_readme_controller_box_is_what_the_scenarios_wire():
+    from thor_drake.builder import build_diagram
+    from thor_drake.scenario import load_scenario
+
+    always, optional = _controller_box()
+    assert {"StateEstimator", "StandBehavior",
+            "WholeBodyController"} <= always
+    built = _system_types(build_diagram(load_scenario(
+        REPO / "diagrams" / "stand_double.yaml")).diagram)
+    assert always <= built, always - built
+    assert not optional & built
+    with_setpoints = _system_types(build_diagram(load_scenario(
+        REPO / "diagrams" / "stand_double.yaml",
+        overrides=("controller.setpoints={}",))).diagram)
+    assert optional <= with_setpoints, optional - with_setpoints
+
+
+def test_readme_lists_every_scenario():
+    text = README.read_text()
+    table = text[text.index("Scenarios in `diagrams/`"):]
+    table = table[:table.index("\n\n", table.index("|"))]
+    for path in sorted((REPO / "diagrams").glob("*.yaml")):
+        assert f"`{path.name}`" in table, path.name
