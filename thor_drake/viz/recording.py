@@ -10,8 +10,9 @@ ground.
   (:class:`FollowCamera`);
 - an arrow at the pushed body while a ``push`` acts (:class:`PushArrow`);
 - no ``/Grid`` and ``/Axes``: the grid lies in the plane of the ground
-  visual's top face (z = 0) and z-fights with it, which showed as stripes
-  towards the horizon (:func:`prepare_scene`).
+  visual's top face (z = 0), where it z-fights with it, and its lines
+  alias into dark stripes towards the horizon (:func:`prepare_scene`).
+  The ground visual alone (a plain 20 m box) draws cleanly.
 
 How the camera follows.  A Meshcat animation can key transforms and
 properties, but not the orbit controls' target, and the viewer re-aims the
@@ -49,7 +50,7 @@ PUSH_ARROW_LENGTH_M = (0.15, 1.2)
 #: Push arrow colour (orange, apart from the contact forces' green).
 PUSH_ARROW_RGBA = Rgba(1.0, 0.45, 0.0, 1.0)
 
-#: Script appended to the recording: before each render, move the camera
+#: Script appended to the recording: on each render, move the camera
 #: and its orbit target by the change of the node FOLLOW_PATH's position.
 #: (The camera sits under /Cameras/default, which SetCameraPose leaves at
 #: the identity, so camera and target coordinates are the same.)
