@@ -1,4 +1,4 @@
-"""The ``run`` and ``bench`` subcommands."""
+"""Subcommands ``run`` and ``bench``."""
 
 import json
 import sys

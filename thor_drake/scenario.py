@@ -121,6 +121,17 @@ class JointGains:
       1.3 and K T^2 / I = 1.0: stable, but the least margin; on the ground
       the ankle drives the whole robot.
     - every other joint: B T / I <= 0.65, K T^2 / I <= 0.5.
+
+    Attributes:
+        hip_yaw_stiffness, hip_yaw_damping: hip yaw joints.
+        leg_stiffness, leg_damping: hip roll, hip pitch and knee.
+        ankle_stiffness, ankle_damping: ankle pitch and roll.
+        waist_stiffness, waist_damping: waist yaw and pitch.
+        arm_stiffness, arm_damping: shoulder pitch and roll, elbows.
+        shoulder_yaw_stiffness, shoulder_yaw_damping: shoulder yaw (light:
+            see above).
+        wrist_stiffness, wrist_damping: wrists (soft: see above).
+        head_stiffness, head_damping: neck yaw and pitch.
     """
     hip_yaw_stiffness: float = 1000.0
     hip_yaw_damping: float = 10.0
@@ -144,8 +155,8 @@ class JointGains:
 class PostureHold:
     """Holds the initial posture with constant joint impedance setpoints.
 
-    The plant check of the Foundation: no balance control, only stiff
-    joints through the station's setpoint ports (zero feedforward).
+    A plant check: no balance control, only stiff joints through the
+    station's setpoint ports (zero feedforward).
 
     Attributes:
         gains: joint impedance gains.
