@@ -124,7 +124,8 @@ def tracks(commands):
 def _record(tmp_path, *overrides, name="run.html"):
     scenario = load_scenario(STAND, overrides=(
         f"visualization.publish_period_s={PERIOD}",
-        f"metrics.sample_period_s={PERIOD}") + overrides)
+        f"metrics.sample_period_s={PERIOD}",
+        "metrics.settle_time_s=0.2") + overrides)
     out = tmp_path / name
     result = run(scenario=scenario, duration=DURATION, record=str(out))
     html = out.read_text()
@@ -245,7 +246,8 @@ def test_cli_recording_prints_no_listening_line(tmp_path):
     out = tmp_path / "cli.html"
     proc = subprocess.run(
         [sys.executable, "-m", "thor_drake.cli", "run", STAND,
-         "--duration", "0.0625", "--record", str(out)],
+         "--duration", "0.0625", "--set", "metrics.settle_time_s=0",
+         "--record", str(out)],
         capture_output=True, text=True, check=True)
     assert out.stat().st_size > 0
     assert "listening" not in (proc.stdout + proc.stderr).lower()
