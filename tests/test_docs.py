@@ -61,7 +61,7 @@ def test_walk_reaches_union_members():
     """The walk below sees through tagged unions and Optional."""
     names = {c.__name__ for c in _config_classes(Scenario)}
     assert {"Cement", "Grass", "SeaActuation", "SeaConfig", "WholeBodyQp",
-            "StandConfig", "Push", "JointGains"} <= names
+            "Stand", "Walk", "Push", "JointGains"} <= names
 
 
 def test_every_scenario_field_is_described():

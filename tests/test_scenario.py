@@ -35,7 +35,9 @@ def _pelvis_heights(result):
 CONTROLLER_SUBSYSTEMS = {
     "PostureHold": ("joint_position_desired_setpoint",
                     "joint_stiffness_setpoint"),
-    "WholeBodyQp": ("state_estimator", "stand_behavior", "wbc"),
+    "WholeBodyQp/Stand": ("state_estimator", "stand_behavior", "wbc"),
+    "WholeBodyQp/Walk": ("state_estimator", "step_behavior", "wbc",
+                         "log_walk_status", "log_ecmp_reference"),
 }
 
 
@@ -54,9 +56,12 @@ def test_every_scenario_loads_builds_and_steps(path):
     assert m["sim_time_s"] == pytest.approx(0.0625)
     built = result.built
     names = {s.get_name() for s in built.diagram.GetSystems()}
+    controller = type(scenario.controller).__name__
+    if controller == "WholeBodyQp":
+        controller += "/" + type(scenario.controller.behavior).__name__
     expected = {"station", "contact_monitor", "log_state", "log_contact",
                 "log_torque", "log_wrench_left", "log_wrench_right",
-                *CONTROLLER_SUBSYSTEMS[type(scenario.controller).__name__]}
+                *CONTROLLER_SUBSYSTEMS[controller]}
     assert expected <= names, expected - names
     inner = {s.get_name() for s in built.station.GetSystems()}
     assert {"plant", "sensors"} <= inner
