@@ -187,6 +187,9 @@ def test_estimator_nan_injection(cm):
     sim = Simulator(est, ctx)
     sim.AdvanceTo(0.011)
     assert np.isnan(est.GetOutputPort("state_estimated").Eval(ctx)).any()
-    sim.AdvanceTo(0.015)
+    # The NaN lasts one 150 Hz controller period, 4 estimator ticks.
+    sim.AdvanceTo(0.017)
+    assert np.isnan(est.GetOutputPort("state_estimated").Eval(ctx)).any()
+    sim.AdvanceTo(0.019)
     assert np.all(np.isfinite(est.GetOutputPort("state_estimated").Eval(
         ctx)))

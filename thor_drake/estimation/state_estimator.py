@@ -32,8 +32,15 @@ Sensor noise in simulation (the station's SensorConfig): 15-bit encoder
 quantization (2 pi / 2^15 = 1.9e-4 rad), AHRS attitude 0.0087 rad and gyro
 0.01 rad/s RMS per axis, foot F/T 1 N / 0.1 N m RMS -- all seeded.
 
-Fault injection: ``inject_nan_at_s`` >= 0 makes the output NaN for one tick
-at that time (to exercise the controller's fallback in system tests).
+Fault injection: ``inject_nan_at_s`` >= 0 makes the output NaN from that
+time on for ``inject_nan_duration_s`` rounded up to whole estimator ticks
+(to exercise the controller's fallback in system tests).  The estimator
+runs at 500 Hz and the whole-body controller at 150 Hz: a NaN lasting one
+2 ms tick is only seen when a controller tick falls inside it, so the
+default lasts one controller period (1/150 s -> 4 ticks, 8 ms).  Readers
+updating at the same instant as an estimator tick see the previous tick's
+output, so the NaN is visible in (t0, t0 + n dT]: a window of at least one
+controller period always holds a controller tick.
 """
 
 import dataclasses as dc
@@ -69,6 +76,11 @@ class KalmanEstimator:
             leaves ~0.03 deg.  0 uses the raw AHRS attitude (eq. 3.27 as
             written).
         inject_nan_at_s: fault injection time (s); negative disables it.
+        inject_nan_duration_s: how long the injected NaN lasts (s), rounded
+            up to whole estimator ticks.  Default one period of THOR's
+            150 Hz whole-body controller (Sec. 3.6), so that the
+            controller sees the fault whatever the phase of its ticks; set
+            it to the controller period when that runs slower.
     """
     rate_hz: float = 500.0
     joint_accel_std: float = 20.0
@@ -77,6 +89,35 @@ class KalmanEstimator:
     base_velocity_std: float = 0.02
     attitude_filter_hz: float = 0.5
     inject_nan_at_s: float = -1.0
+    inject_nan_duration_s: float = 1.0 / 150.0
+
+
+def validate_fault_injection(config: KalmanEstimator) -> None:
+    """ThorInputError (naming the scenario key) on a bad fault setting."""
+    from thor_drake.errors import ThorInputError
+
+    key = "controller.estimator."
+    at, dur = config.inject_nan_at_s, config.inject_nan_duration_s
+    if not (isinstance(at, (int, float)) and math.isfinite(at)):
+        raise ThorInputError(f"{key}inject_nan_at_s must be a finite "
+                             f"number, got {at!r}")
+    if not (isinstance(dur, (int, float)) and math.isfinite(dur)
+            and dur > 0):
+        raise ThorInputError(f"{key}inject_nan_duration_s must be > 0, "
+                             f"got {dur!r}")
+
+
+def nan_window(config: KalmanEstimator):
+    """(t_start, t_end) of the estimator ticks whose output is made NaN
+    (ticks t with t_start <= t < t_end), or None when fault injection is
+    off.  The fault covers ceil(duration / dT) ticks (at least one) from
+    the tick nearest ``inject_nan_at_s``."""
+    if not config.inject_nan_at_s >= 0:
+        return None
+    dt = 1.0 / config.rate_hz
+    ticks = max(1, math.ceil(config.inject_nan_duration_s / dt - 1e-9))
+    t0 = config.inject_nan_at_s - 0.5 * dt
+    return t0, t0 + ticks * dt
 
 
 def steady_state_gain(process_var: float, measurement_var: float) -> float:
@@ -171,6 +212,8 @@ class StateEstimator(LeafSystem):
         self._Kb = steady_state_gain((config.base_accel_std * self._dt) ** 2,
                                      config.base_velocity_std ** 2)
         self._ground = float(ground_height)
+        validate_fault_injection(config)
+        self._nan_window = nan_window(config)
         self._xy = np.asarray(xy, float)
         ahrs = cm.plant.GetFrameByName(cv.AHRS_FRAME)
         self._R_PA = ahrs.CalcPose(
@@ -277,11 +320,10 @@ class StateEstimator(LeafSystem):
         x[cm.base_q + 4:cm.base_q + 7] = pelvis
         x[cm.qi] = qj
         x[self._nq:] = v
-        t = context.get_time()
-        if cfg.inject_nan_at_s >= 0 and abs(t - cfg.inject_nan_at_s) < 0.5 \
-                * dt:
-            x = x.copy()
-            x[cm.qi[0]] = np.nan
+        if self._nan_window is not None:
+            t0, t1 = self._nan_window
+            if t0 <= context.get_time() < t1:
+                x[cm.qi[0]] = np.nan
         ds.set_value(self._x, x)
         ds.set_value(self._anchors, anchors.reshape(-1))
         ds.set_value(self._flags, flags)
