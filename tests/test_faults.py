@@ -114,3 +114,66 @@ def test_nan_estimate_counted_as_fallback_and_robot_stands(t):
     assert m["qp_status_counts"].get("2", 0) >= 1
     assert m["rejected_setpoints"] == 0
     assert not m["fell"]
+
+
+# ---------------------------------------------------------------------------
+# Bus: lost frames counted apart from rejected setpoints
+
+def _bus_with_source(values, drop_probability, seed=0, duration=0.1):
+    from pydrake.common import RandomDistribution, RandomGenerator
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, RandomSource
+
+    from thor_drake.actuation.bus import CanBus, CanBusConfig
+
+    b = DiagramBuilder()
+    bus = b.AddSystem(CanBus(signals=[("x", 2, 0.0)], config=CanBusConfig(
+        drop_probability=drop_probability)))
+    b.Connect(b.AddSystem(ConstantVectorSource(values)).get_output_port(),
+              bus.GetInputPort("x"))
+    if drop_probability > 0:
+        u = b.AddSystem(RandomSource(RandomDistribution.kUniform, 1, 0.002))
+        b.Connect(u.get_output_port(), bus.GetInputPort("uniform_sample"))
+    else:
+        b.Connect(b.AddSystem(ConstantVectorSource([1.0])).get_output_port(),
+                  bus.GetInputPort("uniform_sample"))
+    d = b.Build()
+    sim = Simulator(d)
+    d.SetRandomContext(sim.get_mutable_context(), RandomGenerator(seed))
+    sim.AdvanceTo(duration)
+    ctx = bus.GetMyContextFromRoot(sim.get_context())
+    return (bus.GetOutputPort("frames_dropped").Eval(ctx)[0],
+            bus.GetOutputPort("frames_rejected").Eval(ctx)[0],
+            bus.GetOutputPort("x").Eval(ctx))
+
+
+def test_bus_counts_corrupt_frames_as_rejected_not_lost():
+    """Non-finite frames: rejected (last frame held), none lost; a lossy
+    link with finite frames: lost, none rejected."""
+    dropped, rejected, x = _bus_with_source([np.nan, 1.0], 0.0)
+    assert dropped == 0 and rejected >= 50
+    np.testing.assert_array_equal(x, [0.0, 0.0])
+    dropped, rejected, x = _bus_with_source([2.0, 1.0], 0.3)
+    assert dropped >= 5 and rejected == 0
+    np.testing.assert_array_equal(x, [2.0, 1.0])
+
+
+def test_lost_bus_frames_are_not_rejected_setpoints():
+    """stand_double through the SEAs over a lossy bus (10 % of the frames
+    lost): the losses are counted in bus_frames_dropped, not in
+    rejected_setpoints; lossless and ideal actuation lose none."""
+    from thor_drake.run import run
+
+    s = load_scenario(DIAGRAMS / "stand_double_sea.yaml", overrides=[
+        "actuation.bus.drop_probability=0.1"])
+    m = run(scenario=s, duration=0.3).metrics
+    assert m["bus_frames_dropped"] >= 3
+    assert m["rejected_setpoints"] == 0
+    assert not m["fell"]
+    m = run(scenario=load_scenario(DIAGRAMS / "stand_double_sea.yaml"),
+            duration=0.05).metrics
+    assert m["bus_frames_dropped"] == 0
+    m = run(scenario=load_scenario(DIAGRAMS / "stand_double.yaml"),
+            duration=0.05).metrics
+    assert m["bus_frames_dropped"] == 0 and m["rejected_setpoints"] == 0

@@ -22,6 +22,10 @@ side of every diagram, with the port vocabulary of ARCHITECTURE.md:
     - foot_wrench_right           (6)
     - plant_state_true            (cheat: the plant's [q; v])
     - contact_results             (cheat: the plant's ContactResults)
+    - rejected_setpoints          (1, count of non-finite setpoints
+                                   rejected: entries, or whole bus frames)
+    - bus_frames_dropped          (1, count of setpoint frames lost on
+                                   the bus; 0 with ideal actuation)
 
 All joint vectors are in ``conventions.CONTROLLED_JOINTS`` order.  The cheat
 ports are for metrics, plots and tests only; controllers never read them.
@@ -381,6 +385,7 @@ class _Actuation:
     joint_torque: object      # (30) port: torque estimate per joint
     leg_velocity: object      # (12) port or None: leg velocity estimate
     rejected: object          # (1) port: rejected setpoint count
+    frames_dropped: object    # (1) port: setpoint frames lost on the bus
     impedance: object
     sea_chain: object = None
 
@@ -398,10 +403,14 @@ def _add_ideal_actuation(b, plant, robot, jm, cfg) -> _Actuation:
     b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(
         2 * plant.num_actuated_dofs(robot)))).get_output_port(),
         plant.get_desired_state_input_port(robot))
+    # Ideal actuation samples the setpoints at the bus rate, losslessly.
+    no_loss = b.AddSystem(ConstantVectorSource([0.0]))
+    no_loss.set_name("bus_frames_dropped")
     return _Actuation(
         inputs={n: imp.GetInputPort(n) for n in SETPOINT_PORTS},
         joint_torque=imp.GetOutputPort("joint_torque"), leg_velocity=None,
-        rejected=imp.GetOutputPort("rejected_setpoints"), impedance=imp)
+        rejected=imp.GetOutputPort("rejected_setpoints"),
+        frames_dropped=no_loss.get_output_port(), impedance=imp)
 
 
 def _add_sea_actuation(b, plant, robot, jm, cfg) -> _Actuation:
@@ -483,10 +492,14 @@ def _add_sea_actuation(b, plant, robot, jm, cfg) -> _Actuation:
     T[upper, n_leg + upper] = 1.0
     torque = add_matrix(b, T, "joint_torque_estimate")
     b.Connect(tmux.get_output_port(), torque.get_input_port())
+    # Rejected setpoints: non-finite entries at the motor controllers and
+    # non-finite frames at the bus.  Frames lost on the bus are counted
+    # apart (bus_frames_dropped).
     rejected = b.AddSystem(Adder(2, 1))
+    rejected.set_name("rejected_setpoints")
     b.Connect(chain.impedance.GetOutputPort("setpoints_rejected"),
               rejected.get_input_port(0))
-    b.Connect(bus.GetOutputPort("frames_dropped"),
+    b.Connect(bus.GetOutputPort("frames_rejected"),
               rejected.get_input_port(1))
     velocity = None
     if cfg.velocity_estimate == "sea":
@@ -494,8 +507,9 @@ def _add_sea_actuation(b, plant, robot, jm, cfg) -> _Actuation:
     return _Actuation(
         inputs={n: bus.GetInputPort(n) for n in SETPOINT_PORTS},
         joint_torque=torque.get_output_port(), leg_velocity=velocity,
-        rejected=rejected.get_output_port(), impedance=chain.impedance,
-        sea_chain=chain)
+        rejected=rejected.get_output_port(),
+        frames_dropped=bus.GetOutputPort("frames_dropped"),
+        impedance=chain.impedance, sea_chain=chain)
 
 
 def make_station(scenario):
@@ -597,6 +611,7 @@ def make_station(scenario):
     b.ExportOutput(plant.get_state_output_port(), "plant_state_true")
     b.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     b.ExportOutput(act.rejected, "rejected_setpoints")
+    b.ExportOutput(act.frames_dropped, "bus_frames_dropped")
     b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     station = b.Build()
     station.set_name("station")

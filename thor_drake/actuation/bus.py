@@ -11,8 +11,12 @@ computer over CANopen at 500 Hz with a synchronous read/write pattern
   simultaneous);
 - optionally each frame is lost with probability ``drop_probability``; the
   receiver then keeps the last delivered frame (hold last setpoint);
-- frames whose values are not finite are treated as corrupt and dropped
-  the same way (and counted).
+- frames whose values are not finite are treated as corrupt and rejected
+  the same way (the receiver keeps the last delivered frame).
+
+The two are counted apart: ``frames_dropped`` counts the frames lost on the
+link, ``frames_rejected`` the corrupt ones that arrived (a lost frame is
+never inspected, so it is counted as lost only).
 
 Randomness comes from the ``uniform_sample`` input (a Drake RandomSource
 with a uniform distribution, seeded through the Context), so a run is
@@ -59,7 +63,8 @@ class CanBus(LeafSystem):
         - uniform_sample (1, optional: needed when drop_probability > 0)
         output_ports:
         - <signal name> (one per signal, delayed one frame)
-        - frames_dropped (1, count)
+        - frames_dropped (1, count of frames lost on the link)
+        - frames_rejected (1, count of non-finite frames rejected)
 
     Args:
         signals: list of (name, size, initial value) of the carried vectors.
@@ -77,22 +82,36 @@ class CanBus(LeafSystem):
             self._delivered.append(self.DeclareDiscreteState(initial.copy()))
         self._uniform = self.DeclareVectorInputPort("uniform_sample", 1)
         self._dropped = self.DeclareDiscreteState(1)
+        self._rejected = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0,
                                                 self._update)
         for (name, _, _), idx in zip(signals, self._delivered):
             self.DeclareStateOutputPort(name, idx)
         self.DeclareStateOutputPort("frames_dropped", self._dropped)
+        self.DeclareStateOutputPort("frames_rejected", self._rejected)
 
     def _update(self, context, ds):
         lost = False
         if self._p_drop > 0.0:
             lost = self._uniform.Eval(context)[0] < self._p_drop
-        frames = [port.Eval(context) for port in self._inputs]
-        corrupt = not all(np.all(np.isfinite(f)) for f in frames)
-        if lost or corrupt:
+        if lost:
             # The receiver keeps the last delivered frame.
             count = context.get_discrete_state(self._dropped).get_value()
             ds.set_value(self._dropped, count + 1)
+            return
+        frames = [port.Eval(context) for port in self._inputs]
+        if not all(np.all(np.isfinite(f)) for f in frames):
+            count = context.get_discrete_state(self._rejected).get_value()
+            ds.set_value(self._rejected, count + 1)
         else:
             for frame, idx in zip(frames, self._delivered):
                 ds.set_value(idx, frame)
+
+
+def bus_metrics(built, root_context) -> dict:
+    """``bus_frames_dropped``: setpoint frames lost on the bus over the run
+    (the station output; 0 with ideal actuation)."""
+    station = built.station
+    ctx = station.GetMyContextFromRoot(root_context)
+    return {"bus_frames_dropped": int(station.GetOutputPort(
+        "bus_frames_dropped").Eval(ctx)[0])}
