@@ -177,3 +177,176 @@ def test_lost_bus_frames_are_not_rejected_setpoints():
     m = run(scenario=load_scenario(DIAGRAMS / "stand_double.yaml"),
             duration=0.05).metrics
     assert m["bus_frames_dropped"] == 0 and m["rejected_setpoints"] == 0
+
+
+# ---------------------------------------------------------------------------
+# Push: a force at a point of the body
+
+def _push_rate_of_momentum(point_m, force_n):
+    """THOR floating at rest, no gravity, no contact, pushed at ``point_m``
+    of the torso (station PushForce): returns (hdot about the CoM
+    [angular; linear], p_WQ, p_WCcm) from the plant's accelerations."""
+    from pydrake.multibody.plant import AddMultibodyPlant, \
+        MultibodyPlantConfig
+    from pydrake.systems.framework import DiagramBuilder
+
+    from thor_drake import model
+    from thor_drake.station import PushForce
+
+    b = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), b)
+    mi = model.add_thor(plant, "controller")
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    plant.Finalize()
+    torso = plant.GetBodyByName("torso", mi)
+    push = b.AddSystem(PushForce(body_index=torso.index(), time_s=0.0,
+                                 duration_s=1.0, force_n=force_n,
+                                 point_m=point_m))
+    b.Connect(push.get_output_port(),
+              plant.get_applied_spatial_force_input_port())
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    jm = model.JointMap.make(plant, model_instance=mi)
+    q = plant.GetPositions(pc)
+    q[jm.q_index] = model.nominal_joint_positions()
+    plant.SetPositions(pc, q)
+    vdot = plant.get_generalized_acceleration_output_port().Eval(pc)
+    M = plant.CalcMassMatrix(pc)
+    p_com = plant.CalcCenterOfMassPositionInWorld(pc)
+    pelvis = plant.GetBodyByName("pelvis", mi)
+    r = p_com - pelvis.EvalPoseInWorld(pc).translation()
+    S = np.eye(6)
+    S[0:3, 3:6] = -np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]],
+                             [-r[1], r[0], 0]])
+    hdot = S @ M[0:6] @ vdot      # v = 0: no Adot v term
+    p_WQ = torso.EvalPoseInWorld(pc) @ np.asarray(point_m, float)
+    return hdot, p_WQ, p_com
+
+
+def test_push_moment_about_the_com_follows_the_point():
+    """The centroidal momentum rate of a pushed floating THOR is exactly
+    the force and its moment (p_Q - p_com) x F: a forward push at chest
+    height on the back pitches it forward ~3.5x harder than one at the
+    torso origin."""
+    from thor_drake.scenario import TORSO_PUSH_POINT_M
+
+    F = np.array([200.0, 0.0, 0.0])
+    moments = {}
+    for name, point in (("origin", (0.0, 0.0, 0.0)),
+                        ("chest", TORSO_PUSH_POINT_M)):
+        hdot, p_Q, p_com = _push_rate_of_momentum(point, F)
+        np.testing.assert_allclose(hdot[3:6], F, atol=1e-8)
+        np.testing.assert_allclose(hdot[0:3], np.cross(p_Q - p_com, F),
+                                   atol=1e-8)
+        moments[name] = hdot[1]
+    assert moments["origin"] > 0              # pitches forward
+    assert moments["chest"] > 3 * moments["origin"]
+
+
+def test_default_push_point_is_the_torso_back_at_chest_height():
+    """The default point lies on the back face of the torso box (the
+    torso's visual geometry), in its upper half; other bodies default to
+    their origin."""
+    from pydrake.geometry import Role
+    from pydrake.multibody.plant import AddMultibodyPlant, \
+        MultibodyPlantConfig
+    from pydrake.systems.framework import DiagramBuilder
+
+    from thor_drake import model
+    from thor_drake.scenario import Push, TORSO_PUSH_POINT_M, push_point
+
+    plant, sg = AddMultibodyPlant(MultibodyPlantConfig(), DiagramBuilder())
+    mi = model.add_thor(plant, "sim")
+    plant.Finalize()
+    torso = plant.GetBodyByName("torso", mi)
+    inspector = sg.model_inspector()
+    (gid,) = inspector.GetGeometries(
+        plant.GetBodyFrameIdOrThrow(torso.index()), Role.kIllustration)
+    box = inspector.GetShape(gid)
+    X = inspector.GetPoseInFrame(gid)
+    lo = X.translation() - 0.5 * box.size()     # size: [x, y, z]
+    hi = lo + box.size()
+    p = np.array(TORSO_PUSH_POINT_M)
+    assert p[0] == pytest.approx(lo[0])           # on the back face
+    assert p[1] == pytest.approx(X.translation()[1])
+    assert X.translation()[2] < p[2] < hi[2]      # upper half: the chest
+    assert push_point(Push()) == TORSO_PUSH_POINT_M
+    assert push_point(Push(body="pelvis")) == (0.0, 0.0, 0.0)
+    assert push_point(Push(point_m=[0.1, 0, 0.2])) == (0.1, 0.0, 0.2)
+
+
+@pytest.mark.parametrize("value, word", [
+    ("[0.1, 0.0]", "point_m"), ("[0.0, 0.0, 1.5]", "within 1 m"),
+    ("[0.0, .nan, 0.0]", "point_m")])
+def test_bad_push_point_names_the_key(value, word):
+    with pytest.raises(ThorInputError, match=word):
+        load_scenario(DIAGRAMS / "stand_single.yaml",
+                      overrides=[f"push.point_m={value}"])
+
+
+def test_station_applies_the_push_at_its_point():
+    """The station's push source carries the scenario's point (default:
+    the torso's back at chest height) and the force only in its window."""
+    from thor_drake.scenario import TORSO_PUSH_POINT_M
+    from thor_drake.station import make_station
+
+    for overrides, point in (([], TORSO_PUSH_POINT_M),
+                             (["push.point_m=[0.0, 0.1, 0.2]"],
+                              (0.0, 0.1, 0.2))):
+        s = load_scenario(DIAGRAMS / "stand_single.yaml",
+                          overrides=overrides)
+        station, _ = make_station(s)
+        push = station.GetSubsystemByName("push")
+        ctx = push.CreateDefaultContext()
+        for t, force in ((4.99, 0.0), (5.05, 200.0), (5.1, 0.0)):
+            ctx.SetTime(t)
+            (f,) = push.get_output_port().Eval(ctx)
+            np.testing.assert_allclose(f.p_BoBq_B, point)
+            np.testing.assert_allclose(f.F_Bq_W.translational(),
+                                       [force, 0.0, 0.0])
+            np.testing.assert_allclose(f.F_Bq_W.rotational(), 0.0)
+
+
+def _response_to_push(point, impulse_ns=8.0):
+    """stand_double pushed forward at 0.3 s for 0.1 s at ``point`` of the
+    torso: (largest forward torso pitch change (rad), largest centroidal
+    angular momentum about y (N m s), metrics), true state, to 0.6 s."""
+    from thor_drake.run import run
+    from thor_drake.scenario import Push
+
+    s = load_scenario(DIAGRAMS / "stand_double.yaml")
+    s.push = Push(time_s=0.3, duration_s=0.1, point_m=list(point),
+                  force_n=[impulse_ns / 0.1, 0.0, 0.0])
+    r = run(scenario=s, duration=0.6)
+    plant = r.built.info.plant
+    ctx = plant.CreateDefaultContext()
+    log = r.built.loggers["state"].FindLog(r.context)
+    torso = plant.GetBodyByName("torso")
+    pitch, h_y = [], []
+    for x in log.data().T:
+        plant.SetPositionsAndVelocities(ctx, x)
+        R = torso.EvalPoseInWorld(ctx).rotation().matrix()
+        pitch.append(np.arctan2(-R[2, 0], R[2, 2]))   # about world y
+        h_y.append(plant.CalcSpatialMomentumInWorldAboutPoint(
+            ctx, plant.CalcCenterOfMassPositionInWorld(ctx)).rotational()[1])
+    t = log.sample_times()
+    pitch, h_y = np.array(pitch), np.array(h_y)
+    after = t >= 0.3
+    return (np.max(pitch[after]) - pitch[~after][-1], np.max(h_y[after]),
+            r.metrics)
+
+
+def test_push_at_chest_height_pitches_the_torso_forward():
+    """stand_double, 8 N s forward.  At the torso origin (12 cm above the
+    CoM) the push gives little angular momentum and the controller leans
+    the torso back; on the back at chest height (42 cm above the CoM) the
+    angular momentum about the CoM is several times larger and the torso
+    pitches forward."""
+    from thor_drake.scenario import TORSO_PUSH_POINT_M
+
+    pitch0, h0, m0 = _response_to_push((0.0, 0.0, 0.0))
+    pitch1, h1, m1 = _response_to_push(TORSO_PUSH_POINT_M)
+    assert not m0["fell"] and not m1["fell"]
+    assert pitch1 > 0.01 and pitch1 > pitch0 + 0.01
+    assert h1 > 2 * h0 > 0

@@ -146,20 +146,65 @@ from thor_drake.control.wbc import WholeBodyQp  # noqa: E402
 ControllerConfig = typing.Union[PostureHold, WholeBodyQp]
 
 
+#: Default push point on the torso, in the torso frame (origin on the waist
+#: pitch axis, x forward, z up; m): the middle of the back at chest height.
+#: The torso is a 0.22 x 0.34 x 0.42 m box centred 0.16 m above the waist
+#: pitch axis (models/thor/make_thor_urdf.py), so its back face is at
+#: x = -0.11 and it spans z = -0.05 ... 0.37; the shoulder axes are at
+#: z = 0.44.  Chest height: z = 0.30, 0.14 m below the shoulders (about
+#: the sternum of a 1.8 m body), 0.14 m above the box centre.  Fig. 3.6
+#: pushes THOR on the back.
+TORSO_PUSH_POINT_M = (-0.11, 0.0, 0.30)
+#: A push point must lie within this distance of its body's origin (m).
+PUSH_POINT_MAX_M = 1.0
+
+
 @dc.dataclass
 class Push:
-    """A push: a constant world-frame force at a body's origin.
+    """A push: a constant world-frame force at a point of a body.
 
     Attributes:
         body: body name (default the torso).
         time_s: start time (s).
         duration_s: duration (s).
         force_n: force [x, y, z] in world axes (x forward, y left) (N).
+        point_m: application point [x, y, z] in the body frame (m), within
+            1 m of the body origin.  Unset: on the torso the middle of its
+            back at chest height, [-0.11, 0, 0.30] (the torso frame's origin
+            is on the waist pitch axis, ~12 cm above the CoM; Fig. 3.6
+            pushes THOR on the back); on any other body its origin.
     """
     body: str = "torso"
     time_s: float = 1.0
     duration_s: float = 0.1
     force_n: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    point_m: Optional[list[float]] = None
+
+
+def push_point(push: Push) -> tuple:
+    """The push's application point in the body frame (m): ``point_m``, or
+    its default (see :class:`Push`)."""
+    if push.point_m is not None:
+        return tuple(float(x) for x in push.point_m)
+    return TORSO_PUSH_POINT_M if push.body == "torso" else (0.0, 0.0, 0.0)
+
+
+def validate_push(push: Push) -> None:
+    """ThorInputError naming the ``push.`` key."""
+    _nonnegative("push.time_s", push.time_s)
+    _nonnegative("push.duration_s", push.duration_s)
+    if len(push.force_n) != 3:
+        raise ThorInputError("push.force_n must be [x, y, z]")
+    if push.point_m is not None:
+        p = push.point_m
+        if len(p) != 3 or not all(isinstance(x, (int, float))
+                                  and math.isfinite(x) for x in p):
+            raise ThorInputError("push.point_m must be [x, y, z], finite "
+                                 f"(m), got {p!r}")
+        if math.sqrt(sum(x * x for x in p)) > PUSH_POINT_MAX_M:
+            raise ThorInputError(
+                f"push.point_m must lie within {PUSH_POINT_MAX_M:g} m of "
+                f"the body origin, got {p!r}")
 
 
 @dc.dataclass
@@ -289,10 +334,7 @@ def validate(s: Scenario) -> Scenario:
             _nonnegative(f"controller.gains.{f.name}",
                          getattr(s.controller.gains, f.name))
     if s.push is not None:
-        _nonnegative("push.time_s", s.push.time_s)
-        _nonnegative("push.duration_s", s.push.duration_s)
-        if len(s.push.force_n) != 3:
-            raise ThorInputError("push.force_n must be [x, y, z]")
+        validate_push(s.push)
     _positive("visualization.publish_period_s",
               s.visualization.publish_period_s)
     _positive("metrics.sample_period_s", s.metrics.sample_period_s)

@@ -249,17 +249,24 @@ def _small_quat(rotvec):
 
 
 class PushForce(LeafSystem):
-    """A constant world-frame force on a body's origin during a time window.
+    """A constant world-frame force at a point of a body, during a time
+    window.
+
+    The point ``point_m`` is given in the body frame (p_BoBq_B), so the
+    push also exerts the moment of the force about the body origin (and
+    about the CoM) that a push at that point would.
 
     Output ``spatial_forces``: list of ExternallyAppliedSpatialForce for
     the plant's ``applied_spatial_force`` input.
     """
 
-    def __init__(self, *, body_index, time_s, duration_s, force_n):
+    def __init__(self, *, body_index, time_s, duration_s, force_n,
+                 point_m=(0.0, 0.0, 0.0)):
         super().__init__()
         self._body = body_index
         self._t0, self._t1 = time_s, time_s + duration_s
         self._force = np.asarray(force_n, dtype=float)
+        self._point = np.asarray(point_m, dtype=float)
         self.DeclareAbstractOutputPort(
             "spatial_forces",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -268,7 +275,7 @@ class PushForce(LeafSystem):
     def _calc(self, context, output):
         f = ExternallyAppliedSpatialForce()
         f.body_index = self._body
-        f.p_BoBq_B = np.zeros(3)
+        f.p_BoBq_B = self._point
         t = context.get_time()
         on = self._t0 <= t < self._t1
         f.F_Bq_W = SpatialForce(np.zeros(3),
@@ -594,9 +601,12 @@ def make_station(scenario):
         p = scenario.push
         if not plant.HasBodyNamed(p.body, robot):
             raise ThorInputError(f"push.body: THOR has no body {p.body!r}")
+        from thor_drake.scenario import push_point
+
         push = b.AddSystem(PushForce(
             body_index=plant.GetBodyByName(p.body, robot).index(),
-            time_s=p.time_s, duration_s=p.duration_s, force_n=p.force_n))
+            time_s=p.time_s, duration_s=p.duration_s, force_n=p.force_n,
+            point_m=push_point(p)))
         push.set_name("push")
         b.Connect(push.get_output_port(),
                   plant.get_applied_spatial_force_input_port())

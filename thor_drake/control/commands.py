@@ -94,7 +94,8 @@ def push_trial(scenario, direction, impulse_ns, *, after_s=2.5):
     force = impulse_ns / push.duration_s
     s.push = Push(body=push.body, time_s=push.time_s,
                   duration_s=push.duration_s,
-                  force_n=[dx * force, dy * force, 0.0])
+                  force_n=[dx * force, dy * force, 0.0],
+                  point_m=push.point_m)
     duration = push.time_s + push.duration_s + after_s
     m = run(scenario=s, duration=duration).metrics
     survived = (not m["fell"] and bool(m.get("dcm_recovered"))
