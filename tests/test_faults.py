@@ -350,3 +350,74 @@ def test_push_at_chest_height_pitches_the_torso_forward():
     assert not m0["fell"] and not m1["fell"]
     assert pitch1 > 0.01 and pitch1 > pitch0 + 0.01
     assert h1 > 2 * h0 > 0
+
+
+# ---------------------------------------------------------------------------
+# SEA speed limit
+
+def _sea_against_moving_joint(speed_limit, actuator_speed=0.24,
+                              t_final=0.3):
+    """One SEA (force loop, friction and current limit on) commanded to
+    zero force while its joint is driven at a constant speed: the motor
+    must run at ``actuator_speed`` (m/s) to keep the spring unloaded.
+    Returns the motor-side velocity and the spring force per 2 kHz step
+    after 0.1 s."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.trajectories import PiecewisePolynomial
+    from pydrake.systems.primitives import TrajectorySource
+
+    from thor_drake.actuation import sea
+
+    lever = 0.05
+    w = actuator_speed / lever
+    bcfg = sea.SeaConfig(num_actuators=1, speed_limit_enabled=speed_limit)
+    b = DiagramBuilder()
+    bank = b.AddSystem(sea.SeaBank(bcfg, sea.LinearGeometry([lever])))
+    ctl = b.AddSystem(sea.SeaForceController(
+        sea.SeaForceControllerConfig(num_actuators=1)))
+    joint = b.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(
+        [0.0, 1.0], np.array([[0.0, w], [w, w]]))))
+    b.Connect(joint.get_output_port(), bank.GetInputPort("joint_state"))
+    b.Connect(bank.GetOutputPort("load_cell_force"),
+              ctl.GetInputPort("force_measured"))
+    b.Connect(ctl.GetOutputPort("motor_current"),
+              bank.GetInputPort("motor_current"))
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    ctl.GetInputPort("force_desired").FixValue(
+        ctl.GetMyMutableContextFromRoot(ctx), [0.0])
+    sim = Simulator(d, ctx)
+    v, f = [], []
+    for k in range(int(0.1 * bcfg.rate_hz), int(t_final * bcfg.rate_hz)):
+        sim.AdvanceTo(k / bcfg.rate_hz)
+        bc = bank.GetMyContextFromRoot(ctx)
+        v.append(bc.get_discrete_state(0).get_value()[1])
+        f.append(bank.GetOutputPort("actuator_force").Eval(bc)[0])
+    return np.array(v), np.array(f)
+
+
+def test_sea_speed_limit_caps_the_motor_speed():
+    """Zero force commanded while the joint moves the actuator at
+    0.24 m/s: unlimited, the motor follows (the force loop keeps the
+    spring within a few hundred N); with the 0.2 m/s speed limit
+    (Sec. 2.3.1) the motor stays at 0.2 m/s, falls behind, and the spring
+    force grows at k_S times the 0.04 m/s shortfall."""
+    from thor_drake.actuation.mechanisms import ACTUATOR_MAX_SPEED_M_S
+
+    v_lim, f_lim = _sea_against_moving_joint(True)
+    v_free, f_free = _sea_against_moving_joint(False)
+    assert ACTUATOR_MAX_SPEED_M_S == 0.2
+    assert np.max(np.abs(v_lim)) <= 0.2 + 1e-12
+    assert np.max(np.abs(v_free)) > 0.23
+    assert np.max(np.abs(f_free[-100:])) < 500.0
+    assert np.max(np.abs(f_lim[-100:])) > 2000.0
+
+
+def test_sea_speed_limit_is_validated_and_off_when_linearizable():
+    from thor_drake.actuation import sea
+
+    assert sea.SeaConfig().speed_limit_enabled
+    assert not sea.SeaConfig().linearizable().speed_limit_enabled
+    with pytest.raises(ThorInputError, match="max_speed"):
+        sea.SeaConfig(max_speed=0.0).validate()

@@ -5,7 +5,7 @@ Hopkins 2014, Sec. 2.3.4, 2.4, 3.6.1):
 
 * :class:`SeaBank` -- the plant: N forced mass-spring-dampers (Fig. 2.5,
   eq. 2.16) driven by motor current, with transmission friction, current
-  saturation, a load cell and a motor encoder.
+  and speed saturation, a load cell and a motor encoder.
 * :class:`SeaForceController` -- the force loop of Fig. 2.7: PID (eq. 2.17)
   with unity feedforward, a notch (eq. 2.18), a disturbance observer around
   the open-loop nominal plant with the Butterworth Q_d (eq. 2.19), a current
@@ -29,6 +29,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from thor_drake import conventions
+from thor_drake.actuation.mechanisms import ACTUATOR_MAX_SPEED_M_S
 from thor_drake.errors import ThorInputError
 
 NUM_LEG_SEAS = len(conventions.LEG_JOINTS)  # 12
@@ -97,6 +98,13 @@ class SeaConfig:
             F_c + (F_s - F_c) exp(-(v/v_s)^2), so it falls continuously from
             the breakaway value at rest to Coulomb above a few v_s.
         saturation_enabled, current_limit: amplifier limit [A] (+-10 A).
+        speed_limit_enabled, max_speed: motor/ball-screw speed saturation:
+            the motor-side velocity ldot_M is clamped at +-max_speed [m/s]
+            each step (0.2 m/s, the THOR SEA's linear speed, Sec. 2.3.1
+            with Table 2.2; 18,000 rpm at the motor through the 2 mm pitch
+            and 3:1 pulley).  An ideal saturation (the amplifier out of
+            voltage against the back-EMF): the motor cannot follow a
+            faster joint, so the spring takes up the difference.
         quantization_enabled: 12-bit load-cell ADC and encoder counts.
         noise_enabled, load_cell_noise_rms: additive Gaussian load-cell noise
             [N RMS]; seeded by ``seed`` (counter-based Philox RNG, the step
@@ -129,6 +137,8 @@ class SeaConfig:
     stribeck_velocity: float = 1e-3
     saturation_enabled: bool = True
     current_limit: float = 10.0
+    speed_limit_enabled: bool = True
+    max_speed: float = ACTUATOR_MAX_SPEED_M_S
     quantization_enabled: bool = True
     noise_enabled: bool = True
     load_cell_noise_rms: float = 2.0
@@ -168,7 +178,8 @@ class SeaConfig:
         """Copy with every nonsmooth or random feature off."""
         return dataclasses.replace(
             self, friction_enabled=False, saturation_enabled=False,
-            quantization_enabled=False, noise_enabled=False)
+            speed_limit_enabled=False, quantization_enabled=False,
+            noise_enabled=False)
 
     def validate(self) -> None:
         if not (isinstance(self.num_actuators, int)
@@ -179,7 +190,7 @@ class SeaConfig:
         for name in ("rate_hz", "spring_stiffness", "omega_n_hz", "k_f",
                      "current_limit", "load_cell_full_scale",
                      "ball_screw_pitch", "pulley_ratio",
-                     "stribeck_velocity"):
+                     "stribeck_velocity", "max_speed"):
             _require_positive(f"SeaConfig.{name}", getattr(self, name))
         for name in ("zeta", "static_friction", "coulomb_friction",
                      "load_cell_noise_rms"):
@@ -569,7 +580,8 @@ def SeaBank_(T):
         def _update(self, context, discrete_state):
             """One step of M lddot_M = F - k_S (l_M - l) - b_M ldot_M with
             the motor force F = k_f i (+ friction) and the joint-side length
-            l(q) held over the step (``SeaConfig.discretisation``)."""
+            l(q) held over the step (``SeaConfig.discretisation``), then the
+            speed saturation |ldot_M| <= max_speed."""
             cfg = self._config
             n = self._n
             x = self._x(context)
@@ -591,6 +603,12 @@ def SeaBank_(T):
                     lm, vm, f_net, lm_free, vm_free)
             else:
                 lm_new, vm_new = lm_free, vm_free
+            if cfg.speed_limit_enabled:
+                # Speed saturation; the position follows the clamped speed
+                # (exact for symplectic Euler, l_M+ = l_M + dt v+).
+                vm_lim = _clip(vm_new, cfg.max_speed)
+                lm_new = lm_new + cfg.time_step * (vm_lim - vm_new)
+                vm_new = vm_lim
             x_next = np.array(x, copy=True)
             x_next[:n] = lm_new
             x_next[n:2 * n] = vm_new
