@@ -421,3 +421,94 @@ def test_sea_speed_limit_is_validated_and_off_when_linearizable():
     assert not sea.SeaConfig().linearizable().speed_limit_enabled
     with pytest.raises(ThorInputError, match="max_speed"):
         sea.SeaConfig(max_speed=0.0).validate()
+
+
+# ---------------------------------------------------------------------------
+# Continuous force rating (Table 2.2: 640 N)
+
+def test_rating_monitor_counts_time_above_640n():
+    """A force ramp 0 -> 1280 N over 1 s on actuator 0 (-ramp on 1) is
+    above 640 N for the last 0.5 s; peak 1280 N.  Counted per 2 ms
+    sample, so within one sample."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from thor_drake.actuation.ratings import ActuatorRatingMonitor
+
+    b = DiagramBuilder()
+    end = np.zeros((12, 1))
+    end[0], end[1] = 1280.0, -1280.0
+    src = b.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(
+        [0.0, 1.0], np.hstack([np.zeros((12, 1)), end]))))
+    mon = b.AddSystem(ActuatorRatingMonitor(period=0.002))
+    b.Connect(src.get_output_port(), mon.GetInputPort("actuator_force"))
+    d = b.Build()
+    sim = Simulator(d)
+    sim.AdvanceTo(1.0)
+    ctx = mon.GetMyContextFromRoot(sim.get_context())
+    over = mon.GetOutputPort("actuator_over_rating_s").Eval(ctx)
+    peak = mon.GetOutputPort("actuator_force_peak_n").Eval(ctx)
+    np.testing.assert_allclose(over[:2], 0.5, atol=0.0021)
+    np.testing.assert_array_equal(over[2:], 0.0)
+    np.testing.assert_allclose(peak[:2], 1280.0, atol=3.0)
+
+
+def test_rating_monitor_forces_from_joint_torques():
+    """With the leg mechanisms, the forces are J^-T tau: J^T f gives the
+    torques back."""
+    from thor_drake import model
+    from thor_drake.actuation.mechanisms import make_leg_actuation
+    from thor_drake.actuation.ratings import ActuatorRatingMonitor
+
+    geometry = make_leg_actuation()
+    mon = ActuatorRatingMonitor(period=0.002, geometry=geometry)
+    ctx = mon.CreateDefaultContext()
+    q = model.nominal_joint_positions()[:12]
+    tau = np.linspace(-80.0, 120.0, 12)
+    mon.GetInputPort("joint_position").FixValue(ctx, q)
+    mon.GetInputPort("joint_torque").FixValue(ctx, tau)
+    f = mon.forces(ctx)
+    np.testing.assert_allclose(geometry.jacobian(q).T @ f, tau, atol=1e-9)
+    assert np.max(np.abs(f)) > 640.0      # 120 N m on the ankle
+
+
+def test_single_support_works_the_stance_leg_above_its_rating():
+    """stand_single to 3 s (the left foot unloaded from 1.8 s, lifted by
+    3 s): the stance (right) hip actuator 1 and knee actuator work above
+    640 N for a nonzero time, the swing leg's do not; 1 s of stand_double
+    stays below the rating everywhere."""
+    from thor_drake.run import run
+
+    s = load_scenario(DIAGRAMS / "stand_single.yaml")
+    s.push = None
+    m = run(scenario=s, duration=3.0).metrics
+    over = m["actuator_over_rating_s"]
+    assert over["r_hip_act1"] > 0.2 and over["r_knee_pitch_act"] > 0.2
+    assert over["l_hip_act1"] == 0 and over["l_knee_pitch_act"] == 0
+    assert m["actuator_over_rating_max_s"] == max(over.values())
+    assert m["actuator_force_peak_n"]["r_hip_act1"] > 640.0
+    m = run(scenario=load_scenario(DIAGRAMS / "stand_double.yaml"),
+            duration=1.0).metrics
+    assert m["actuator_over_rating_max_s"] == 0.0
+    assert 400.0 < m["actuator_force_peak_n"]["r_knee_pitch_act"] < 640.0
+
+
+def test_sea_rating_reads_the_spring_forces():
+    """Through the SEAs the monitor reads the bank's spring forces: after
+    0.3 s of stand_double each knee SEA carries about half the body's
+    share, like the ideal J^-T tau (~570 N)."""
+    from thor_drake.run import run
+
+    s = load_scenario(DIAGRAMS / "stand_double_sea.yaml")
+    r = run(scenario=s, duration=0.3)
+    bank = r.built.info.sea_chain.bank
+    f = bank.GetOutputPort("actuator_force").Eval(
+        bank.GetMyContextFromRoot(r.context))
+    names = list(r.metrics["actuator_force_peak_n"])
+    knee = names.index("r_knee_pitch_act")
+    assert 400.0 < abs(f[knee]) < 800.0
+    # The peak is over the 2 ms samples, which include the landing.
+    assert r.metrics["actuator_force_peak_n"]["r_knee_pitch_act"] > \
+        abs(f[knee])

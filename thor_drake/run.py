@@ -65,9 +65,11 @@ def compute_metrics(built, root_context, wall_time_s: float) -> dict:
                 built.station.GetMyContextFromRoot(root_context))[0]),
     }
     from thor_drake.actuation.bus import bus_metrics
+    from thor_drake.actuation.ratings import rating_metrics
     from thor_drake.control.stand import controller_metrics
 
     metrics.update(bus_metrics(built, root_context))
+    metrics.update(rating_metrics(built, root_context))
     metrics.update(controller_metrics(built, root_context))
     torque = built.loggers["torque"].FindLog(root_context).data()
     if torque.size:

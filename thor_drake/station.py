@@ -26,6 +26,9 @@ side of every diagram, with the port vocabulary of ARCHITECTURE.md:
                                    rejected: entries, or whole bus frames)
     - bus_frames_dropped          (1, count of setpoint frames lost on
                                    the bus; 0 with ideal actuation)
+    - actuator_over_rating_s      (12, s each leg actuator spent above its
+                                   640 N continuous rating; cheat)
+    - actuator_force_peak_n       (12, N, peak |force| per leg actuator)
 
 All joint vectors are in ``conventions.CONTROLLED_JOINTS`` order.  The cheat
 ports are for metrics, plots and tests only; controllers never read them.
@@ -395,6 +398,7 @@ class _Actuation:
     frames_dropped: object    # (1) port: setpoint frames lost on the bus
     impedance: object
     sea_chain: object = None
+    leg_actuator_force: object = None   # (12) port: SEA forces, or None
 
 
 def _add_ideal_actuation(b, plant, robot, jm, cfg) -> _Actuation:
@@ -516,7 +520,36 @@ def _add_sea_actuation(b, plant, robot, jm, cfg) -> _Actuation:
         joint_torque=torque.get_output_port(), leg_velocity=velocity,
         rejected=rejected.get_output_port(),
         frames_dropped=bus.GetOutputPort("frames_dropped"),
-        impedance=chain.impedance, sea_chain=chain)
+        impedance=chain.impedance, sea_chain=chain,
+        leg_actuator_force=chain.bank.GetOutputPort("actuator_force"))
+
+
+def _add_rating_monitor(b, plant, jm, act, period):
+    """Time above the continuous rating per leg actuator (Table 2.2): the
+    SEA spring forces, or J^-T tau of the ideal leg torques."""
+    from thor_drake.actuation.mechanisms import make_leg_actuation
+    from thor_drake.actuation.ratings import ActuatorRatingMonitor
+    from thor_drake.actuation.sea_chain import add_matrix, selector
+
+    if act.leg_actuator_force is not None:
+        monitor = b.AddSystem(ActuatorRatingMonitor(period=period))
+        b.Connect(act.leg_actuator_force,
+                  monitor.GetInputPort("actuator_force"))
+    else:
+        legs = np.arange(len(cv.LEG_JOINTS))   # leg joints lead the order
+        monitor = b.AddSystem(ActuatorRatingMonitor(
+            period=period, geometry=make_leg_actuation()))
+        tau = add_matrix(b, selector(legs, cv.NUM_CONTROLLED),
+                         "leg_torque")
+        b.Connect(act.joint_torque, tau.get_input_port())
+        b.Connect(tau.get_output_port(), monitor.GetInputPort("joint_torque"))
+        q = add_matrix(b, selector(jm.q_index[legs],
+                                   plant.num_multibody_states()),
+                       "leg_position")
+        b.Connect(plant.get_state_output_port(), q.get_input_port())
+        b.Connect(q.get_output_port(), monitor.GetInputPort("joint_position"))
+    monitor.set_name("actuator_rating")
+    return monitor
 
 
 def make_station(scenario):
@@ -622,6 +655,10 @@ def make_station(scenario):
     b.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     b.ExportOutput(act.rejected, "rejected_setpoints")
     b.ExportOutput(act.frames_dropped, "bus_frames_dropped")
+    rating = _add_rating_monitor(b, plant, jm, act,
+                                 1.0 / scenario.actuation.bus_rate_hz)
+    for name in ("actuator_over_rating_s", "actuator_force_peak_n"):
+        b.ExportOutput(rating.GetOutputPort(name), name)
     b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     station = b.Build()
     station.set_name("station")
