@@ -655,8 +655,9 @@ def make_station(scenario):
     b.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     b.ExportOutput(act.rejected, "rejected_setpoints")
     b.ExportOutput(act.frames_dropped, "bus_frames_dropped")
+    # Sampled like the other run metrics (J^-T tau costs ~0.2 ms a call).
     rating = _add_rating_monitor(b, plant, jm, act,
-                                 1.0 / scenario.actuation.bus_rate_hz)
+                                 scenario.metrics.sample_period_s)
     for name in ("actuator_over_rating_s", "actuator_force_peak_n"):
         b.ExportOutput(rating.GetOutputPort(name), name)
     b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
