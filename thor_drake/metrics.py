@@ -446,9 +446,25 @@ def controller_metrics(r: RunLogs) -> dict:
 
 
 #: The metric contributors compute_metrics merges, in order.
+def bus_metrics(r: RunLogs) -> dict:
+    """``bus_frames_dropped``: :func:`thor_drake.actuation.bus.bus_metrics`.
+    """
+    from thor_drake.actuation.bus import bus_metrics as _bus
+
+    return _bus(r.built, r.context)
+
+
+def rating_metrics(r: RunLogs) -> dict:
+    """Time above the actuators' continuous rating:
+    :func:`thor_drake.actuation.ratings.rating_metrics`."""
+    from thor_drake.actuation.ratings import rating_metrics as _ratings
+
+    return _ratings(r.built, r.context)
+
+
 CONTRIBUTORS: list[Callable[[RunLogs], dict]] = [
     run_metrics, fall_metrics, contact_metrics, torque_metrics,
-    joint_velocity_metrics, controller_metrics]
+    joint_velocity_metrics, controller_metrics, bus_metrics, rating_metrics]
 
 
 def run_logs(built, root_context, wall_time_s: float) -> RunLogs:

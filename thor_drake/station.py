@@ -22,6 +22,13 @@ side of every diagram, with the port vocabulary of ARCHITECTURE.md:
     - foot_wrench_right           (6)
     - plant_state_true            (cheat: the plant's [q; v])
     - contact_results             (cheat: the plant's ContactResults)
+    - rejected_setpoints          (1, count of non-finite setpoints
+                                   rejected: entries, or whole bus frames)
+    - bus_frames_dropped          (1, count of setpoint frames lost on
+                                   the bus; 0 with ideal actuation)
+    - actuator_over_rating_s      (12, s each leg actuator spent above its
+                                   640 N continuous rating; cheat)
+    - actuator_force_peak_n       (12, N, peak |force| per leg actuator)
 
 All joint vectors are in ``conventions.CONTROLLED_JOINTS`` order.  The cheat
 ports are for metrics, plots and tests only; controllers never read them.
@@ -245,17 +252,24 @@ def _small_quat(rotvec):
 
 
 class PushForce(LeafSystem):
-    """A constant world-frame force on a body's origin during a time window.
+    """A constant world-frame force at a point of a body, during a time
+    window.
+
+    The point ``point_m`` is given in the body frame (p_BoBq_B), so the
+    push also exerts the moment of the force about the body origin (and
+    about the CoM) that a push at that point would.
 
     Output ``spatial_forces``: list of ExternallyAppliedSpatialForce for
     the plant's ``applied_spatial_force`` input.
     """
 
-    def __init__(self, *, body_index, time_s, duration_s, force_n):
+    def __init__(self, *, body_index, time_s, duration_s, force_n,
+                 point_m=(0.0, 0.0, 0.0)):
         super().__init__()
         self._body = body_index
         self._t0, self._t1 = time_s, time_s + duration_s
         self._force = np.asarray(force_n, dtype=float)
+        self._point = np.asarray(point_m, dtype=float)
         self.DeclareAbstractOutputPort(
             "spatial_forces",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -264,7 +278,7 @@ class PushForce(LeafSystem):
     def _calc(self, context, output):
         f = ExternallyAppliedSpatialForce()
         f.body_index = self._body
-        f.p_BoBq_B = np.zeros(3)
+        f.p_BoBq_B = self._point
         t = context.get_time()
         on = self._t0 <= t < self._t1
         f.F_Bq_W = SpatialForce(np.zeros(3),
@@ -400,8 +414,10 @@ class _Actuation:
     joint_torque: object      # (30) port: torque estimate per joint
     leg_velocity: object      # (12) port or None: leg velocity estimate
     rejected: object          # (1) port: rejected setpoint count
+    frames_dropped: object    # (1) port: setpoint frames lost on the bus
     impedance: object
     sea_chain: object = None
+    leg_actuator_force: object = None   # (12) port: SEA forces, or None
 
 
 def _add_ideal_actuation(b, plant, robot, jm, cfg) -> _Actuation:
@@ -417,10 +433,14 @@ def _add_ideal_actuation(b, plant, robot, jm, cfg) -> _Actuation:
     b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(
         2 * plant.num_actuated_dofs(robot)))).get_output_port(),
         plant.get_desired_state_input_port(robot))
+    # Ideal actuation samples the setpoints at the bus rate, losslessly.
+    no_loss = b.AddSystem(ConstantVectorSource([0.0]))
+    no_loss.set_name("bus_frames_dropped")
     return _Actuation(
         inputs={n: imp.GetInputPort(n) for n in SETPOINT_PORTS},
         joint_torque=imp.GetOutputPort("joint_torque"), leg_velocity=None,
-        rejected=imp.GetOutputPort("rejected_setpoints"), impedance=imp)
+        rejected=imp.GetOutputPort("rejected_setpoints"),
+        frames_dropped=no_loss.get_output_port(), impedance=imp)
 
 
 def _add_sea_actuation(b, plant, robot, jm, cfg) -> _Actuation:
@@ -502,10 +522,14 @@ def _add_sea_actuation(b, plant, robot, jm, cfg) -> _Actuation:
     T[upper, n_leg + upper] = 1.0
     torque = add_matrix(b, T, "joint_torque_estimate")
     b.Connect(tmux.get_output_port(), torque.get_input_port())
+    # Rejected setpoints: non-finite entries at the motor controllers and
+    # non-finite frames at the bus.  Frames lost on the bus are counted
+    # apart (bus_frames_dropped).
     rejected = b.AddSystem(Adder(2, 1))
+    rejected.set_name("rejected_setpoints")
     b.Connect(chain.impedance.GetOutputPort("setpoints_rejected"),
               rejected.get_input_port(0))
-    b.Connect(bus.GetOutputPort("frames_dropped"),
+    b.Connect(bus.GetOutputPort("frames_rejected"),
               rejected.get_input_port(1))
     velocity = None
     if cfg.velocity_estimate == "sea":
@@ -513,8 +537,38 @@ def _add_sea_actuation(b, plant, robot, jm, cfg) -> _Actuation:
     return _Actuation(
         inputs={n: bus.GetInputPort(n) for n in SETPOINT_PORTS},
         joint_torque=torque.get_output_port(), leg_velocity=velocity,
-        rejected=rejected.get_output_port(), impedance=chain.impedance,
-        sea_chain=chain)
+        rejected=rejected.get_output_port(),
+        frames_dropped=bus.GetOutputPort("frames_dropped"),
+        impedance=chain.impedance, sea_chain=chain,
+        leg_actuator_force=chain.bank.GetOutputPort("actuator_force"))
+
+
+def _add_rating_monitor(b, plant, jm, act, period):
+    """Time above the continuous rating per leg actuator (Table 2.2): the
+    SEA spring forces, or J^-T tau of the ideal leg torques."""
+    from thor_drake.actuation.mechanisms import make_leg_actuation
+    from thor_drake.actuation.ratings import ActuatorRatingMonitor
+    from thor_drake.actuation.sea_chain import add_matrix, selector
+
+    if act.leg_actuator_force is not None:
+        monitor = b.AddSystem(ActuatorRatingMonitor(period=period))
+        b.Connect(act.leg_actuator_force,
+                  monitor.GetInputPort("actuator_force"))
+    else:
+        legs = np.arange(len(cv.LEG_JOINTS))   # leg joints lead the order
+        monitor = b.AddSystem(ActuatorRatingMonitor(
+            period=period, geometry=make_leg_actuation()))
+        tau = add_matrix(b, selector(legs, cv.NUM_CONTROLLED),
+                         "leg_torque")
+        b.Connect(act.joint_torque, tau.get_input_port())
+        b.Connect(tau.get_output_port(), monitor.GetInputPort("joint_torque"))
+        q = add_matrix(b, selector(jm.q_index[legs],
+                                   plant.num_multibody_states()),
+                       "leg_position")
+        b.Connect(plant.get_state_output_port(), q.get_input_port())
+        b.Connect(q.get_output_port(), monitor.GetInputPort("joint_position"))
+    monitor.set_name("actuator_rating")
+    return monitor
 
 
 def make_station(scenario):
@@ -599,9 +653,12 @@ def make_station(scenario):
         p = scenario.push
         if not plant.HasBodyNamed(p.body, robot):
             raise ThorInputError(f"push.body: THOR has no body {p.body!r}")
+        from thor_drake.scenario import push_point
+
         push = b.AddSystem(PushForce(
             body_index=plant.GetBodyByName(p.body, robot).index(),
-            time_s=p.time_s, duration_s=p.duration_s, force_n=p.force_n))
+            time_s=p.time_s, duration_s=p.duration_s, force_n=p.force_n,
+            point_m=push_point(p)))
         push.set_name("push")
         b.Connect(push.get_output_port(),
                   plant.get_applied_spatial_force_input_port())
@@ -616,6 +673,12 @@ def make_station(scenario):
     b.ExportOutput(plant.get_state_output_port(), "plant_state_true")
     b.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     b.ExportOutput(act.rejected, "rejected_setpoints")
+    b.ExportOutput(act.frames_dropped, "bus_frames_dropped")
+    # Sampled like the other run metrics (J^-T tau costs ~0.2 ms a call).
+    rating = _add_rating_monitor(b, plant, jm, act,
+                                 scenario.metrics.sample_period_s)
+    for name in ("actuator_over_rating_s", "actuator_force_peak_n"):
+        b.ExportOutput(rating.GetOutputPort(name), name)
     b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     station = b.Build()
     station.set_name("station")
