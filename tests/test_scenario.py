@@ -60,7 +60,6 @@ def test_overrides_are_type_checked_and_applied():
     ("simulation_duration=-1", "simulation_duration must be >= 0"),
     ("terrain=!Lava {}", "unknown type !Lava"),
     ("noequals", "dotted.key=value"),
-    ("push.time_s=1", "'push' is not set"),
 ])
 def test_bad_overrides(override, message):
     with pytest.raises(ThorInputError, match=message):

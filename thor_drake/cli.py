@@ -49,6 +49,12 @@ def main(argv=None) -> int:
     except ThorInputError as e:
         print(f"thor-drake: error: {e}", file=sys.stderr)
         return EXIT_INPUT_ERROR
+    except OSError as e:
+        # Writing an output failed after the checks (a full disk, /proc).
+        where = f" {e.filename}" if e.filename else " the output"
+        print(f"thor-drake: error: cannot write{where}: "
+              f"{e.strerror or e}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
     except KeyboardInterrupt:
         print("thor-drake: interrupted", file=sys.stderr)
         return 130

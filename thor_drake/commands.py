@@ -38,9 +38,13 @@ def _run(args) -> int:
     from thor_drake.run import run
     from thor_drake.scenario import load_scenario
 
+    from thor_drake.scenario import check_run_duration
+
     if args.duration is not None and not (args.duration >= 0):
         raise ThorInputError(f"--duration must be >= 0, got {args.duration}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
+    if args.duration is not None:
+        check_run_duration(scenario, args.duration, name="--duration")
     result = run(scenario=scenario, duration=args.duration,
                  record=args.record, metrics_path=args.metrics,
                  graphviz=args.graphviz)

@@ -18,7 +18,7 @@ from typing import Optional, Union
 
 from thor_drake.actuation.sea_chain import SeaActuation
 from thor_drake.errors import ThorInputError
-from thor_drake.schema import apply_override, load_typed, read_text
+from thor_drake.schema import check_seed, load_typed, read_text, short
 from thor_drake.world.terrain import Cement, TerrainConfig, validate_terrain
 
 
@@ -29,8 +29,13 @@ class PlantSettings:
     Attributes:
         time_step: plant step (s); discrete SAP.  1 ms (1/1024 would be
             exact in binary, but 1 ms keeps the 500 Hz bus a whole multiple).
+            At least 0.1 ms (``MIN_PLANT_TIME_STEP_S``).
         contact_model: "point" (fast; the feet have corner spheres) or
-            "hydroelastic_with_fallback".
+            "hydroelastic_with_fallback" (hydroelastic where both
+            geometries have a hydroelastic representation; the foot spheres
+            have none, so they touch by point contact).  Drake's strict
+            "hydroelastic" is not accepted: it fails at the first foot
+            contact.
         discrete_contact_approximation: "sap", "lagged" or "similar".
     """
     time_step: float = 0.001
@@ -45,6 +50,8 @@ class InitialState:
     Attributes:
         crouch_rad: hip/knee/ankle pitch crouch angle of the nominal posture
             (knee at twice this); the default stands the CoM at 0.80 m.
+            In [0, 0.95] rad: beyond, the ankle pitch leaves its -0.96 rad
+            limit.
         drop_height_m: height of the soles above the ground at t = 0 (m).
         xy_m: pelvis position in the ground plane (m).
         yaw_rad: heading (rad).
@@ -67,12 +74,14 @@ class SensorConfig:
             differentiated encoder signal (Sec. 3.6.2's encoder derivative;
             50 Hz like D(s) of Sec. 2.3.4).
         ahrs_orientation_noise_rad: AHRS attitude noise, RMS per axis
+            (every noise figure is >= 0)
             (assumption: a MEMS AHRS of the 3DM-GX3 class, about 0.5 deg).
         ahrs_gyro_noise_rad_s: AHRS angular-velocity noise, RMS per axis
             (assumption: 0.01 rad/s).
         ft_force_noise_n: foot F/T force noise, RMS per axis (assumption).
         ft_torque_noise_nm: foot F/T torque noise, RMS per axis (assumption).
-        rate_hz: sensor sampling rate (the 500 Hz bus, Sec. 2.3.2).
+        rate_hz: sensor sampling rate (the 500 Hz bus, Sec. 2.3.2); its
+            period must be at least ``plant.time_step`` (see "Rates" below).
     """
     noise: bool = True
     encoder_bits: int = 15
@@ -131,8 +140,8 @@ class JointGains:
 class PostureHold:
     """Holds the initial posture with constant joint impedance setpoints.
 
-    The plant check of the Foundation: no balance control, only stiff
-    joints through the station's setpoint ports (zero feedforward).
+    The plant check: no balance control, only stiff joints through the
+    station's setpoint ports (zero feedforward).
 
     Attributes:
         gains: joint impedance gains.
@@ -168,7 +177,7 @@ class VisualizationConfig:
 
     Attributes:
         publish_period_s: visualizer publish period (s) (1/32: exact in
-            binary, cf. drake#15021).
+            binary, cf. drake#15021); at least 1/256 s.
         show_contact_forces: draw contact forces.
     """
     publish_period_s: float = 1.0 / 32.0
@@ -196,8 +205,10 @@ class Scenario:
     """One runnable diagram.
 
     Attributes:
-        random_seed: seeds every random element (sensor noise, gravel).
-        simulation_duration: simulated time (s).
+        random_seed: seeds every random element (sensor noise, gravel);
+            in [0, 2^32 - 1] (Drake's RandomGenerator keeps 32 bits).
+        simulation_duration: simulated time (s); at most 600 s
+            (``MAX_SIMULATION_DURATION_S``).
         plant: MultibodyPlant settings.
         terrain: the ground (a tagged union, e.g. ``!Grass {}``).
         initial: THOR's initial state.
@@ -222,35 +233,136 @@ class Scenario:
     metrics: MetricsConfig = dc.field(default_factory=MetricsConfig)
 
 
+# ---------------------------------------------------------------------------
+# Limits.  Every size that scales memory or run time is bounded, and checked
+# before any work; the bounds are listed in docs/scenarios.md.
+# ---------------------------------------------------------------------------
+#: Longest simulated time (s) of a run: ten minutes, enough for walks of
+#: several minutes.  THOR simulates at 1-3x real time on one core, so a run
+#: at the bound takes 3-10 minutes of wall time.
+MAX_SIMULATION_DURATION_S = 600.0
+#: Shortest plant step (s): a tenth of the 1 ms default (the SEA scenarios
+#: step at 0.5 ms).  The step count, and so the run time, grows as 1/step.
+MIN_PLANT_TIME_STEP_S = 1e-4
+#: Most samples per metrics logger (duration / metrics.sample_period_s):
+#: 600 s at the 10 ms default is 60 000.  Each logger keeps every sample in
+#: memory (the state logger 73 numbers per sample).
+MAX_METRIC_SAMPLES = 100_000
+#: Shortest Meshcat publish period (s): 1/256 s, faster than any display
+#: (each published frame is kept in the recording).
+MIN_PUBLISH_PERIOD_S = 1.0 / 256.0
+#: Crouch range (rad): the knee bends by twice the crouch (limit 0 to
+#: 2.27 rad) and the ankle pitches by minus the crouch (limit -0.96 rad), so
+#: beyond 0.95 rad the posture leaves the joint limits.
+MIN_CROUCH_RAD = 0.0
+MAX_CROUCH_RAD = 0.95
+#: Highest fall threshold (m): the pelvis stands 0.88 m above the soles
+#: with straight legs (0.78 m in the nominal crouch), so a threshold at or
+#: above it reports every run as a fall.
+MAX_FALL_PELVIS_HEIGHT_M = 0.88
+#: The contact models THOR's feet support.  Drake's strict "hydroelastic"
+#: fails at the first touch: the foot spheres have no hydroelastic
+#: representation.
+CONTACT_MODELS = ("point", "hydroelastic_with_fallback")
+DISCRETE_CONTACT_APPROXIMATIONS = ("sap", "lagged", "similar")
+
+
+def _number(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value):
+        raise ThorInputError(f"{name} must be a finite number, got "
+                             f"{short(value)}")
+
+
 def _positive(name, value):
-    if not (isinstance(value, (int, float)) and math.isfinite(value)
-            and value > 0):
-        raise ThorInputError(f"{name} must be positive, got {value!r}")
+    _number(name, value)
+    if not value > 0:
+        raise ThorInputError(f"{name} must be positive, got {short(value)}")
 
 
 def _nonnegative(name, value):
-    if not (math.isfinite(value) and value >= 0):
-        raise ThorInputError(f"{name} must be >= 0, got {value!r}")
+    _number(name, value)
+    if not value >= 0:
+        raise ThorInputError(f"{name} must be >= 0, got {short(value)}")
+
+
+def _within(name, value, lo, hi, unit=""):
+    _number(name, value)
+    if not lo <= value <= hi:
+        raise ThorInputError(f"{name} must be in [{lo:g}, {hi:g}]{unit}, "
+                             f"got {short(value)}")
+
+
+def _one_of(name, value, allowed):
+    if value not in allowed:
+        names = ", ".join(repr(a) for a in allowed)
+        raise ThorInputError(f"{name} must be one of {names}, got "
+                             f"{short(value)}")
+
+
+def _rate_vs_plant(name, rate_hz, time_step):
+    """A periodic system may not run faster than the plant steps."""
+    _positive(name, rate_hz)
+    if 1.0 / rate_hz < time_step * (1 - 1e-9):
+        raise ThorInputError(
+            f"{name} = {rate_hz:g} Hz gives a period shorter than "
+            f"plant.time_step ({time_step:g} s): the plant state it reads "
+            f"changes only every {time_step:g} s; lower {name} or "
+            "plant.time_step")
+
+
+def check_run_duration(s: "Scenario", duration, name="simulation_duration"):
+    """A run of ``duration`` simulated seconds fits the limits.
+
+    Args:
+        s: the scenario (its metrics sampling is checked against the run).
+        duration: simulated time (s).
+        name: the key or flag that set ``duration``, for messages.
+
+    Raises:
+        ThorInputError: ``duration`` is negative, not finite or above
+            :data:`MAX_SIMULATION_DURATION_S`, the metrics sample period is
+            longer than the run, or the run would log more than
+            :data:`MAX_METRIC_SAMPLES` samples.
+    """
+    _nonnegative(name, duration)
+    if duration > MAX_SIMULATION_DURATION_S:
+        raise ThorInputError(
+            f"{name} must be <= {MAX_SIMULATION_DURATION_S:g} s (the "
+            f"longest run), got {short(duration)}")
+    period = s.metrics.sample_period_s
+    _positive("metrics.sample_period_s", period)
+    if duration > 0 and period > duration:
+        raise ThorInputError(
+            f"metrics.sample_period_s ({period:g} s) is longer than the run "
+            f"({name} {duration:g} s)")
+    if duration / period > MAX_METRIC_SAMPLES:
+        raise ThorInputError(
+            f"metrics.sample_period_s = {period:g} s gives "
+            f"{duration / period:.0f} samples over {name} {duration:g} s; "
+            f"at most {MAX_METRIC_SAMPLES} (raise the period)")
 
 
 def validate(s: Scenario) -> Scenario:
     """Range checks that the type checker cannot express."""
-    _nonnegative("simulation_duration", s.simulation_duration)
-    _positive("plant.time_step", s.plant.time_step)
-    if s.plant.contact_model not in ("point", "hydroelastic_with_fallback",
-                                     "hydroelastic"):
+    check_seed("random_seed", s.random_seed)
+    _number("plant.time_step", s.plant.time_step)
+    if not s.plant.time_step >= MIN_PLANT_TIME_STEP_S:
         raise ThorInputError(
-            "plant.contact_model must be 'point', 'hydroelastic' or "
-            f"'hydroelastic_with_fallback', got {s.plant.contact_model!r}")
-    if s.plant.discrete_contact_approximation not in ("sap", "lagged",
-                                                      "similar"):
-        raise ThorInputError(
-            "plant.discrete_contact_approximation must be 'sap', 'lagged' "
-            f"or 'similar', got {s.plant.discrete_contact_approximation!r}")
-    validate_terrain(s.terrain)
+            f"plant.time_step must be >= {MIN_PLANT_TIME_STEP_S:g} s, got "
+            f"{short(s.plant.time_step)}")
+    _one_of("plant.contact_model", s.plant.contact_model, CONTACT_MODELS)
+    _one_of("plant.discrete_contact_approximation",
+            s.plant.discrete_contact_approximation,
+            DISCRETE_CONTACT_APPROXIMATIONS)
+    check_run_duration(s, s.simulation_duration)
+    validate_terrain(s.terrain, prefix="terrain")
+    _within("initial.crouch_rad", s.initial.crouch_rad, MIN_CROUCH_RAD,
+            MAX_CROUCH_RAD, " rad")
     _nonnegative("initial.drop_height_m", s.initial.drop_height_m)
     if len(s.initial.xy_m) != 2:
-        raise ThorInputError("initial.xy_m must be [x, y]")
+        raise ThorInputError("initial.xy_m must be [x, y], got "
+                             f"{short(s.initial.xy_m)}")
     if isinstance(s.actuation, SeaActuation):
         s.actuation.validate()
         sea_period = 1.0 / s.actuation.sea.rate_hz
@@ -269,7 +381,7 @@ def validate(s: Scenario) -> Scenario:
             "actuation.bus_rate_hz must give a period that is a whole "
             f"multiple of plant.time_step ({period} s vs "
             f"{s.plant.time_step} s)")
-    _positive("sensors.rate_hz", s.sensors.rate_hz)
+    _rate_vs_plant("sensors.rate_hz", s.sensors.rate_hz, s.plant.time_step)
     _positive("sensors.joint_velocity_filter_hz",
               s.sensors.joint_velocity_filter_hz)
     if not 2 <= s.sensors.encoder_bits <= 32:
@@ -284,6 +396,16 @@ def validate(s: Scenario) -> Scenario:
 
         validate_config(s.controller)
         validate_stand(s.controller.stand)
+        _rate_vs_plant("controller.rate_hz", s.controller.rate_hz,
+                       s.plant.time_step)
+        est = s.controller.estimator
+        _rate_vs_plant("controller.estimator.rate_hz", est.rate_hz,
+                       s.plant.time_step)
+        for name in ("joint_accel_std", "joint_velocity_std",
+                     "base_accel_std", "base_velocity_std",
+                     "attitude_filter_hz"):
+            _nonnegative(f"controller.estimator.{name}", getattr(est, name))
+        _number("controller.estimator.inject_nan_at_s", est.inject_nan_at_s)
     if isinstance(s.controller, PostureHold):
         for f in dc.fields(JointGains):
             _nonnegative(f"controller.gains.{f.name}",
@@ -292,12 +414,111 @@ def validate(s: Scenario) -> Scenario:
         _nonnegative("push.time_s", s.push.time_s)
         _nonnegative("push.duration_s", s.push.duration_s)
         if len(s.push.force_n) != 3:
-            raise ThorInputError("push.force_n must be [x, y, z]")
-    _positive("visualization.publish_period_s",
-              s.visualization.publish_period_s)
-    _positive("metrics.sample_period_s", s.metrics.sample_period_s)
+            raise ThorInputError("push.force_n must be [x, y, z], got "
+                                 f"{short(s.push.force_n)}")
+    _number("visualization.publish_period_s",
+            s.visualization.publish_period_s)
+    if not s.visualization.publish_period_s >= MIN_PUBLISH_PERIOD_S:
+        raise ThorInputError(
+            "visualization.publish_period_s must be >= "
+            f"{MIN_PUBLISH_PERIOD_S:g} s (1/256), got "
+            f"{short(s.visualization.publish_period_s)}")
+    fall = s.metrics.fall_pelvis_height_m
+    _number("metrics.fall_pelvis_height_m", fall)
+    if not 0 < fall < MAX_FALL_PELVIS_HEIGHT_M:
+        raise ThorInputError(
+            "metrics.fall_pelvis_height_m must be in (0, "
+            f"{MAX_FALL_PELVIS_HEIGHT_M:g}) m (the pelvis stands "
+            f"{MAX_FALL_PELVIS_HEIGHT_M:g} m high with straight legs), got "
+            f"{short(fall)}")
     _nonnegative("metrics.settle_time_s", s.metrics.settle_time_s)
     return s
+
+
+def limits_markdown() -> str:
+    """The "Rates" and "Limits" sections of docs/scenarios.md."""
+    from thor_drake import schema
+    from thor_drake.control import commands as control_commands
+    from thor_drake.planning import commands as planning_commands
+    from thor_drake.planning import footsteps
+    from thor_drake.world import terrain
+
+    rows = [
+        ("simulated time of a run, a joint experiment or a push-sweep "
+         "trial", f"<= {MAX_SIMULATION_DURATION_S:g} s",
+         "scenario.MAX_SIMULATION_DURATION_S"),
+        ("`plant.time_step`", f">= {MIN_PLANT_TIME_STEP_S:g} s",
+         "scenario.MIN_PLANT_TIME_STEP_S"),
+        ("metrics samples (run time / `metrics.sample_period_s`); the "
+         "period may not exceed the run", f"<= {MAX_METRIC_SAMPLES}",
+         "scenario.MAX_METRIC_SAMPLES"),
+        ("`visualization.publish_period_s`", ">= 1/256 s",
+         "scenario.MIN_PUBLISH_PERIOD_S"),
+        ("`initial.crouch_rad`", f"[{MIN_CROUCH_RAD:g}, {MAX_CROUCH_RAD:g}]"
+         " rad", "scenario.MAX_CROUCH_RAD"),
+        ("`metrics.fall_pelvis_height_m`",
+         f"(0, {MAX_FALL_PELVIS_HEIGHT_M:g}) m",
+         "scenario.MAX_FALL_PELVIS_HEIGHT_M"),
+        ("`random_seed`, `--seed`", "[0, 2^32 - 1]",
+         "schema.MAX_RANDOM_SEED"),
+        ("gravel stones (`num_pieces`)", f"<= {terrain.MAX_GRAVEL_PIECES}",
+         "terrain.MAX_GRAVEL_PIECES"),
+        ("gravel stone edge (`piece_size_max`)",
+         f"<= {terrain.MAX_GRAVEL_PIECE_SIZE_M:g} m",
+         "terrain.MAX_GRAVEL_PIECE_SIZE_M"),
+        ("cinder blocks, steps", f"<= {terrain.MAX_TERRAIN_ITEMS} each",
+         "terrain.MAX_TERRAIN_ITEMS"),
+        ("footstep plan duration (final double support included)",
+         f"<= {footsteps.MAX_PLAN_DURATION_S:g} s",
+         "footsteps.MAX_PLAN_DURATION_S"),
+        ("footstep plan `dt_s`", f">= {footsteps.MIN_DT_S:g} s",
+         "footsteps.MIN_DT_S"),
+        ("footstep plan samples (duration / `dt_s`)",
+         f"<= {footsteps.MAX_PLAN_SAMPLES}", "footsteps.MAX_PLAN_SAMPLES"),
+        ("footstep plan steps", f"<= {footsteps.MAX_PLAN_STEPS}",
+         "footsteps.MAX_PLAN_STEPS"),
+        ("`dcm-plan --repeat`, `bench dcm --repeat`",
+         f"[1, {planning_commands.MAX_REPEAT}]", "planning.commands."
+         "MAX_REPEAT"),
+        ("`bench wbc --ticks`",
+         f"[10, {control_commands.MAX_BENCH_TICKS}]",
+         "control.commands.MAX_BENCH_TICKS"),
+        ("`push-sweep` runs (`--tolerance` >= `--max-impulse` / 2^11)",
+         f"<= {control_commands.MAX_BISECTION_RUNS}",
+         "control.commands.MAX_BISECTION_RUNS"),
+        ("YAML nesting (scenario and plan files, `--set` values)",
+         f"<= {schema.MAX_YAML_DEPTH} levels", "schema.MAX_YAML_DEPTH"),
+        ("YAML values after alias expansion", f"<= {schema.MAX_YAML_NODES}",
+         "schema.MAX_YAML_NODES"),
+        ("YAML file size", f"<= {schema.MAX_YAML_BYTES} bytes",
+         "schema.MAX_YAML_BYTES"),
+    ]
+    lines = [
+        "## Rates", "",
+        "Every periodic part runs at exact multiples of its own period: "
+        "the plant steps every `plant.time_step`, the sensors every "
+        "1/`sensors.rate_hz`, the controller every 1/`controller.rate_hz`, "
+        "the estimator every 1/`controller.estimator.rate_hz`. Those three "
+        "periods must be at least `plant.time_step` (a faster system would "
+        "read the same plant state twice); the bus period "
+        "(1/`actuation.bus_rate_hz`) must be a whole multiple of it. The "
+        "others need not be: the plant state only changes at its steps, so "
+        "a tick at time t reads the state produced by the latest plant step "
+        "at or before t, with no interpolation. A plant step taken at "
+        "n h produces the state for (n + 1) h, so a tick between two steps "
+        "reads the state for the next step time, and a tick at a step time "
+        "(all updates due at one time read the state from before any of "
+        "them) reads the state for that time. 150 Hz on a 1 ms plant ticks "
+        "at 0, 6.67, 13.33, 20 ms, ... and reads the plant states for 0, 7, "
+        "14, 20 ms, ...: the tick period stays exactly 1/150 s, the state "
+        "it sees is up to one plant step ahead of the tick time.", "",
+        "## Limits", "",
+        "Sizes that scale memory or run time are bounded, and checked "
+        "before any work; values outside give a one-line error naming the "
+        "key. The bounds are named constants in the code.", "",
+        "| quantity | limit | constant |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | `{c}` |" for a, b, c in rows]
+    return "\n".join(lines) + "\n"
 
 
 def load_scenario(filename=None, *, text=None, overrides=()) -> Scenario:
@@ -316,13 +537,8 @@ def load_scenario(filename=None, *, text=None, overrides=()) -> Scenario:
     source = str(filename) if filename is not None else "<scenario text>"
     if filename is not None:
         text = read_text(filename)
-    scenario = load_typed(Scenario, text=text, source=source)
-    for item in overrides:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ThorInputError(
-                f"--set expects dotted.key=value, got {item!r}")
-        apply_override(scenario, key.strip(), value.strip())
+    scenario = load_typed(Scenario, text=text, source=source,
+                          overrides=overrides)
     return validate(scenario)
 
 

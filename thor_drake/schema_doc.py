@@ -131,6 +131,7 @@ def render() -> str:
             lines.append(f"| `{f.name}` | {type_str} | "
                          f"{_default_str(f)} | {meaning} |")
         lines.append("")
+    lines.append(sc.limits_markdown())
     return "\n".join(lines)
 
 

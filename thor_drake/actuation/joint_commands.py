@@ -1,9 +1,11 @@
 """``thor-drake joint ...``: the Sec. 2.5 leg experiments from the CLI."""
 
 import json
+import math
 import sys
 
 from thor_drake.errors import ThorInputError
+from thor_drake.schema import check_plot_path
 
 
 def add_parser(subparsers) -> None:
@@ -42,20 +44,33 @@ def add_parser(subparsers) -> None:
 
 
 def _positive(name, value):
-    if not value > 0:
-        raise ThorInputError(f"{name} must be positive, got {value}")
+    if not (math.isfinite(value) and value > 0):
+        raise ThorInputError(f"{name} must be positive and finite, got "
+                             f"{value}")
+
+
+def _duration(name, value):
+    """A simulated duration within the scenario limit (s)."""
+    from thor_drake.scenario import MAX_SIMULATION_DURATION_S
+
+    _positive(name, value)
+    if value > MAX_SIMULATION_DURATION_S:
+        raise ThorInputError(
+            f"{name} must be <= {MAX_SIMULATION_DURATION_S:g} s, got {value}")
 
 
 def _chirp(args) -> int:
     from thor_drake.actuation.leg_experiments import hip_chirp
     from thor_drake.io import check_writable
 
-    _positive("--duration", args.duration)
+    _duration("--duration", args.duration)
     if not -0.5 < args.mass_error < 1.0:
         raise ThorInputError(
             f"--mass-error must be in (-0.5, 1), got {args.mass_error}")
-    for path in (args.plot, args.plot_velocity):
+    for flag, path in (("--plot", args.plot),
+                       ("--plot-velocity", args.plot_velocity)):
         if path:
+            check_plot_path(path, flag)
             check_writable(path)
     figures, logs = hip_chirp(duration=args.duration,
                               mass_error=args.mass_error)
@@ -77,7 +92,7 @@ def _impedance_id(args) -> int:
 
     _positive("--roll-stiffness", args.roll_stiffness)
     _positive("--roll-damping", args.roll_damping)
-    _positive("--duration", args.duration)
+    _duration("--duration", args.duration)
     out = impedance_identification(roll_stiffness=args.roll_stiffness,
                                    roll_damping=args.roll_damping,
                                    duration=args.duration)

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from thor_drake.errors import ThorInputError
+from thor_drake.schema import check_plot_path, check_seed
 
 
 def add_parser(subparsers) -> None:
@@ -85,6 +86,7 @@ def run_bode(*, closed_loop=False, kd=None, notch_hz=249.0,
     from thor_drake.analysis import frequency
 
     if plot is not None:
+        check_plot_path(plot)
         io.check_writable(plot)
     if kd is not None and not (math.isfinite(kd) and kd >= 0):
         raise ThorInputError(f"--kd must be >= 0, got {kd}")
@@ -146,7 +148,9 @@ def run_sysid(*, closed_loop=False, friction=False, duration=30.0,
     from thor_drake.analysis import frequency, sysid
 
     if plot is not None:
+        check_plot_path(plot)
         io.check_writable(plot)
+    check_seed("--seed", seed)
     if not (math.isfinite(duration) and 2.0 <= duration <= 600.0):
         raise ThorInputError(
             f"--duration must be within [2, 600] s, got {duration}")

@@ -30,6 +30,13 @@ import numpy as np
 
 DIRECTIONS = {"x": (1.0, 0.0), "-x": (-1.0, 0.0), "y": (0.0, 1.0),
               "-y": (0.0, -1.0)}
+#: Most bisection runs of push-sweep: --tolerance must be at least
+#: --max-impulse / 2^(MAX_BISECTION_RUNS - 1), so a sweep is at most 12
+#: simulations (each about 8 s simulated with the defaults).
+MAX_BISECTION_RUNS = 12
+#: Most controller ticks of ``bench wbc``: about 1 ms each with the
+#: quadprog reference, so 100 000 ticks take under 2 minutes.
+MAX_BENCH_TICKS = 100_000
 
 
 def add_parser(subparsers) -> None:
@@ -58,10 +65,20 @@ def _push_sweep(args) -> int:
     from thor_drake.errors import ThorInputError
     from thor_drake.scenario import load_scenario
 
-    if not (args.max_impulse > 0 and args.tolerance > 0 and args.after > 0):
-        raise ThorInputError("--max-impulse, --tolerance and --after must "
-                             "be > 0")
+    for flag, v in (("--max-impulse", args.max_impulse),
+                    ("--tolerance", args.tolerance),
+                    ("--after", args.after)):
+        if not (math.isfinite(v) and v > 0):
+            raise ThorInputError(f"{flag} must be positive and finite, got "
+                                 f"{v}")
+    smallest = args.max_impulse / 2 ** (MAX_BISECTION_RUNS - 1)
+    if args.tolerance < smallest:
+        raise ThorInputError(
+            f"--tolerance must be >= --max-impulse / "
+            f"{2 ** (MAX_BISECTION_RUNS - 1)} ({smallest:g} N s), at most "
+            f"{MAX_BISECTION_RUNS} runs; got {args.tolerance}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
+    check_sweep(scenario, after_s=args.after, after_name="--after")
     result = run_push_sweep(scenario=scenario, direction=args.direction,
                             max_impulse_ns=args.max_impulse,
                             tolerance_ns=args.tolerance, after_s=args.after)
@@ -76,18 +93,38 @@ def _push_sweep(args) -> int:
     return 0
 
 
-def push_trial(scenario, direction, impulse_ns, *, after_s=2.5):
-    """One run with the push scaled to ``impulse_ns``; returns a dict."""
-    import copy
+def check_sweep(scenario, *, after_s, after_name="after_s"):
+    """The sweep's push and run length are usable (before any run).
 
+    Raises:
+        ThorInputError: no whole-body controller, a push of zero duration
+            (its force would be infinite) or a run past
+            MAX_SIMULATION_DURATION_S.
+    """
     from thor_drake.control.wbc import WholeBodyQp
     from thor_drake.errors import ThorInputError
-    from thor_drake.run import run
-    from thor_drake.scenario import Push
+    from thor_drake.scenario import Push, check_run_duration
 
     if not isinstance(scenario.controller, WholeBodyQp):
         raise ThorInputError("push-sweep needs a scenario with "
                              "controller: !WholeBodyQp")
+    push = scenario.push or Push(time_s=5.0)
+    if not push.duration_s > 0:
+        raise ThorInputError(
+            "push.duration_s must be > 0 for push-sweep (the force is the "
+            f"impulse over the duration), got {push.duration_s:g}")
+    check_run_duration(scenario, push.time_s + push.duration_s + after_s,
+                       name=f"push.time_s + push.duration_s + {after_name}")
+
+
+def push_trial(scenario, direction, impulse_ns, *, after_s=2.5):
+    """One run with the push scaled to ``impulse_ns``; returns a dict."""
+    import copy
+
+    from thor_drake.run import run
+    from thor_drake.scenario import Push
+
+    check_sweep(scenario, after_s=after_s)
     s = copy.deepcopy(scenario)
     push = s.push or Push(time_s=5.0)
     dx, dy = DIRECTIONS[direction]
@@ -155,9 +192,10 @@ def add_bench_parser(subparsers) -> None:
 def _bench_wbc(args) -> int:
     from thor_drake.control.wbc import SOLVERS, WholeBodyQp
     from thor_drake.errors import ThorInputError
+    from thor_drake.schema import check_count, check_seed
 
-    if args.ticks < 10:
-        raise ThorInputError("--ticks must be >= 10")
+    check_count("--ticks", args.ticks, 10, MAX_BENCH_TICKS)
+    check_seed("--seed", args.seed)
     solver = WholeBodyQp().solver if args.solver is None else args.solver
     solvers = list(SOLVERS) if solver == "all" else [solver]
     for s in solvers:

@@ -23,6 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from thor_drake.errors import ThorInputError
+from thor_drake.schema import check_count, check_plot_path
+
+#: Most planner runs for a median: 1000 runs of the 2 ms Sec. 4.6 case
+#: take 2 s (the ZmpPlanner benchmark runs each of its 4 timings this often).
+MAX_REPEAT = 1000
 
 #: The 6 s benchmark plan of Sec. 4.6.
 BENCH_PLAN = (Path(__file__).resolve().parents[2] / "diagrams" / "plans"
@@ -79,8 +84,9 @@ def run_dcm_plan(*, plan, constant_omega=False, out=None, plot=None,
     from thor_drake.planning import dcm
     from thor_drake.planning.footsteps import FootstepPlan
 
-    if repeat < 1:
-        raise ThorInputError(f"--repeat must be >= 1, got {repeat}")
+    check_count("--repeat", repeat, 1, MAX_REPEAT)
+    if plot is not None:
+        check_plot_path(plot)
     for path in (out, plot):
         if path is not None:
             io.check_writable(path)
@@ -150,8 +156,7 @@ def run_bench_dcm(*, repeat=200, plan=None) -> dict:
     from thor_drake.planning import dcm
     from thor_drake.planning.footsteps import FootstepPlan
 
-    if repeat < 1:
-        raise ThorInputError(f"--repeat must be >= 1, got {repeat}")
+    check_count("--repeat", repeat, 1, MAX_REPEAT)
     fp = FootstepPlan.load(plan or BENCH_PLAN)
     z = {s.pose[2] for s in fp.steps} | {fp.initial_left_foot[2],
                                           fp.initial_right_foot[2]}

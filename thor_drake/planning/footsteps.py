@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from thor_drake.errors import ThorInputError
+from thor_drake.schema import short
 
 #: Sole rectangle in the foot frame (metres, x toe-ward, y left).
 SOLE_HEEL_X_M = -0.09
@@ -68,6 +69,18 @@ SOLE_CENTER_X_M = 0.5 * (SOLE_HEEL_X_M + SOLE_TOE_X_M)
 MAX_STEP_LENGTH_M = 0.6
 MAX_STEP_HEIGHT_M = 0.3
 DEFAULT_DT_S = 0.005
+#: Plan limits, checked before any planning: the planner's memory and time
+#: grow with the grid samples (duration / dt_s) and its MPC matrices with
+#: (mpc_window / dt_s)^2.  600 s is a walk of several minutes (about 700
+#: steps at 0.8 s; measured: 200 000 samples at 3 ms plan in 0.3 s, 0.2
+#: GB).  0.5 ms is 10x finer than the 5 ms default: its 0.5 s MPC window
+#: then has 1000 samples (0.12 GB, 0.7 s per plan), whereas 0.1 ms took
+#: 1.5 GB and 2.7 s per plan for a 4 s walk.
+MAX_PLAN_DURATION_S = 600.0
+MIN_DT_S = 5e-4
+MAX_PLAN_SAMPLES = 200_000
+#: Most steps in a plan (each at least 0.3 s with its double support).
+MAX_PLAN_STEPS = 2000
 DEFAULT_SWING_APEX_M = 0.10
 
 _TOP_KEYS = {"initial", "com_height_m", "single_support_com_height_m",
@@ -154,18 +167,18 @@ class FootstepPlan:
             ThorInputError: the file is missing or malformed, or the plan is
                 invalid; the message names the file and the item.
         """
-        import yaml
+        from thor_drake.schema import parse_yaml, read_text
 
         path = Path(path)
         if not path.is_file():
             raise ThorInputError(f"plan file {path} does not exist")
         try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as e:
-            msg = " ".join(str(e).split())
-            raise ThorInputError(f"{path}: malformed YAML: {msg}") from None
-        except UnicodeDecodeError:
-            raise ThorInputError(f"{path}: not a text file") from None
+            text = read_text(path)
+        except ThorInputError as e:
+            if "codec" in str(e):
+                raise ThorInputError(f"{path}: not a text file") from None
+            raise
+        data = parse_yaml(text, str(path), tags=False)
         return cls.from_dict(data, source=str(path))
 
     @classmethod
@@ -196,9 +209,14 @@ class FootstepPlan:
         h1 = _positive(data["single_support_com_height_m"],
                        "single_support_com_height_m", fail)
         dt = _positive(data.get("dt_s", DEFAULT_DT_S), "dt_s", fail)
+        if dt < MIN_DT_S:
+            fail(f"dt_s must be >= {MIN_DT_S:g} s, got {dt:g}")
         steps_in = data["steps"]
         if not isinstance(steps_in, list) or not steps_in:
             fail("steps must be a non-empty list of steps")
+        if len(steps_in) > MAX_PLAN_STEPS:
+            fail(f"steps: at most {MAX_PLAN_STEPS} steps, got "
+                 f"{len(steps_in)}")
         steps = []
         prev_start = None
         prev_end = 0.0
@@ -211,7 +229,8 @@ class FootstepPlan:
                                   "double_support_s"))
             foot = s["foot"]
             if foot not in ("left", "right"):
-                fail(f"{name}.foot must be 'left' or 'right', got {foot!r}")
+                fail(f"{name}.foot must be 'left' or 'right', got "
+                 f"{short(foot)}")
             pose = _vector(s["pose"], 4, f"{name}.pose", fail)
             dur = _positive(s["duration_s"], f"{name}.duration_s", fail)
             ds = _positive(s["double_support_s"],
@@ -237,6 +256,9 @@ class FootstepPlan:
                          f"steps[{i - 1}] ends at {prev_end:g} s")
             else:
                 start = prev_end
+            if start + dur > MAX_PLAN_DURATION_S:
+                fail(f"{name} ends at {start + dur:g} s; a plan may last at "
+                     f"most {MAX_PLAN_DURATION_S:g} s")
             steps.append(Footstep(foot=foot, pose=pose, duration_s=dur,
                                   double_support_s=ds, swing_apex_m=apex,
                                   start_s=start))
@@ -245,6 +267,14 @@ class FootstepPlan:
         final_ds = _positive(
             data.get("final_double_support_s", steps[-1].double_support_s),
             "final_double_support_s", fail)
+        total = prev_end + final_ds
+        if total > MAX_PLAN_DURATION_S:
+            fail(f"the plan lasts {total:g} s (final_double_support_s "
+                 f"included); at most {MAX_PLAN_DURATION_S:g} s")
+        if total / dt > MAX_PLAN_SAMPLES:
+            fail(f"dt_s = {dt:g} s over the plan's {total:g} s gives "
+                 f"{total / dt:.0f} samples; at most {MAX_PLAN_SAMPLES} "
+                 "(raise dt_s)")
         shortest = min(min(s.double_support_s,
                            s.duration_s - s.double_support_s) for s in steps)
         shortest = min(shortest, final_ds)
@@ -382,7 +412,7 @@ def soles_overlap(pose_a, pose_b) -> bool:
 def _check_keys(d, allowed, where, fail, required=()):
     unknown = sorted(str(k) for k in d if k not in allowed)
     if unknown:
-        fail(f"unknown key(s) {unknown} in {where}; allowed: "
+        fail(f"unknown key(s) {short(unknown)} in {where}; allowed: "
              f"{sorted(allowed)}")
     for k in required:
         if k not in d:
@@ -391,10 +421,10 @@ def _check_keys(d, allowed, where, fail, required=()):
 
 def _number(v, name, fail) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        fail(f"{name} must be a number, got {v!r}")
+        fail(f"{name} must be a number, got {short(v)}")
     v = float(v)
     if not math.isfinite(v):
-        fail(f"{name} must be finite, got {v!r}")
+        fail(f"{name} must be finite, got {short(v)}")
     return v
 
 
@@ -407,6 +437,6 @@ def _positive(v, name, fail) -> float:
 
 def _vector(v, n, name, fail) -> np.ndarray:
     if not isinstance(v, (list, tuple)) or len(v) != n:
-        fail(f"{name} must be a list of {n} numbers, got {v!r}")
+        fail(f"{name} must be a list of {n} numbers, got {short(v)}")
     return np.array([_number(x, f"{name}[{k}]", fail)
                      for k, x in enumerate(v)])

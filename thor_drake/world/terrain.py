@@ -144,10 +144,12 @@ class Gravel:
             between stones and on stone edges alike.  Build cost grows
             quadratically (SceneGraph filters anchored pairs): about 1 s
             for 800 stones, 4 s for 1600; the per-step cost does not grow.
+            At most ``MAX_GRAVEL_PIECES`` (3200).
         piece_size_min: Smallest stone edge [m] (each of the 3 edges is
             drawn uniformly in [min, max]).  2-5 cm: coarse gravel, the
             scale of a foot sphere (1 cm radius).
-        piece_size_max: Largest stone edge [m].
+        piece_size_max: Largest stone edge [m]; at most
+            ``MAX_GRAVEL_PIECE_SIZE_M`` (0.1 m).
         max_tilt_deg: Bound on each stone's tilt [deg] (angle between its
             z axis and world z), drawn uniformly in [0, bound] about a
             uniformly random horizontal axis; yaw is uniform.
@@ -420,7 +422,9 @@ class TerrainInfo:
 # --------------------------------------------------------------------------
 
 def _fail(name: str, message: str, value) -> None:
-    raise ThorInputError(f"{name} {message}, got {value!r}")
+    from thor_drake.schema import short
+
+    raise ThorInputError(f"{name} {message}, got {short(value)}")
 
 
 def _finite(name, value):
@@ -460,13 +464,33 @@ def _validate_material(prefix, config):
             config.hunt_crossley_dissipation)
 
 
-def validate_terrain(config) -> None:
-    """Raises ThorInputError naming the field of any out-of-range value."""
+#: Most gravel stones: 4x the 800 default.  SceneGraph's build cost grows
+#: quadratically with the stones (about 1 s for 800, 4 s for 1600, so about
+#: 16 s here); 20 000 stones would take 10 minutes before the first step.
+MAX_GRAVEL_PIECES = 3200
+#: Largest gravel stone edge (m): 10 cm, twice the 5 cm default.  Stones are
+#: half-buried under the soles' start height, so bigger ones start inside
+#: the feet (100 m stones end the run in a NaN); larger obstacles are
+#: cinder blocks or steps.
+MAX_GRAVEL_PIECE_SIZE_M = 0.10
+#: Most cinder blocks and steps: every one is a collision geometry of its
+#: own; 100 is ten times the largest shipped layout.
+MAX_TERRAIN_ITEMS = 100
+
+
+def validate_terrain(config, prefix: str | None = None) -> None:
+    """Raises ThorInputError naming the field of any out-of-range value.
+
+    Args:
+        config: one of :data:`TERRAIN_KINDS`.
+        prefix: the key the fields are named under in messages (e.g.
+            ``"terrain"`` in a scenario); default the class name.
+    """
     if not isinstance(config, TERRAIN_KINDS):
         raise ThorInputError(
-            f"terrain must be one of "
+            f"{prefix or 'terrain'} must be one of "
             f"{[k.__name__ for k in TERRAIN_KINDS]}, got {config!r}")
-    p = type(config).__name__
+    p = prefix or type(config).__name__
     _validate_material(p, config)
     if isinstance(config, Gravel):
         _vec(f"{p}.center_xy", config.center_xy, 2)
@@ -475,8 +499,15 @@ def validate_terrain(config) -> None:
             _fail(f"{p}.size_xy", "must be > 0", config.size_xy)
         if not isinstance(config.num_pieces, int) or config.num_pieces < 0:
             _fail(f"{p}.num_pieces", "must be an int >= 0", config.num_pieces)
+        if config.num_pieces > MAX_GRAVEL_PIECES:
+            _fail(f"{p}.num_pieces", f"must be <= {MAX_GRAVEL_PIECES}",
+                  config.num_pieces)
         _positive(f"{p}.piece_size_min", config.piece_size_min)
         _positive(f"{p}.piece_size_max", config.piece_size_max)
+        if config.piece_size_max > MAX_GRAVEL_PIECE_SIZE_M:
+            _fail(f"{p}.piece_size_max",
+                  f"must be <= {MAX_GRAVEL_PIECE_SIZE_M} m",
+                  config.piece_size_max)
         if config.piece_size_max < config.piece_size_min:
             _fail(f"{p}.piece_size_max", "must be >= piece_size_min "
                   f"({config.piece_size_min})", config.piece_size_max)
@@ -484,6 +515,9 @@ def validate_terrain(config) -> None:
         if config.max_tilt_deg > 90:
             _fail(f"{p}.max_tilt_deg", "must be <= 90", config.max_tilt_deg)
     elif isinstance(config, CinderBlocks):
+        if len(config.blocks) > MAX_TERRAIN_ITEMS:
+            _fail(f"{p}.blocks", f"must list at most {MAX_TERRAIN_ITEMS} "
+                  "blocks", len(config.blocks))
         for i, b in enumerate(config.blocks):
             q = f"{p}.blocks[{i}]"
             _vec(f"{q}.center_xy", b.center_xy, 2)
@@ -497,6 +531,9 @@ def validate_terrain(config) -> None:
         _positive(f"{p}.tread_depth", config.tread_depth)
         _positive(f"{p}.width", config.width)
         _finite(f"{p}.center_y", config.center_y)
+        if len(config.heights) > MAX_TERRAIN_ITEMS:
+            _fail(f"{p}.heights", f"must list at most {MAX_TERRAIN_ITEMS} "
+                  "steps", len(config.heights))
         for i, h in enumerate(config.heights):
             _positive(f"{p}.heights[{i}]", h)
     elif isinstance(config, BalanceBoard):
