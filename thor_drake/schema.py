@@ -4,8 +4,15 @@ Files are loaded with Drake's ``pydrake.common.yaml.yaml_load_typed`` (the
 ``examples/hardware_sim`` idiom).  Before that, the raw YAML is checked
 against the dataclass schema here so that a typo or a wrong type is reported
 with its dotted path (``plant.time_step: expected a number, got 'abc'``)
-instead of a bare exception from the loader.  The same checker converts
-``--set dotted.key=value`` overrides.
+instead of a bare exception from the loader.  ``--set dotted.key=value``
+overrides are checked the same way and merged into the parsed file; the
+merged, checked data is what Drake loads, once.
+
+Parsing reads YAML 1.2 floats (``1e9``; PyYAML alone reads YAML 1.1, where
+that is a string), refuses documents nested deeper than
+:data:`MAX_YAML_DEPTH` before PyYAML's recursive composer sees them, and
+bounds the text size and the alias-expanded node count.  Bad values are
+quoted cut to :data:`MAX_QUOTED_CHARS` characters.
 
 Supported field types: bool, int, float, str, nested dataclasses, list[T],
 dict[str, T], Optional[T] and Union[dataclasses...] (selected in YAML by a
@@ -86,7 +93,7 @@ def check_plot_path(path, name: str = "--plot"):
     formats = Figure().canvas.get_supported_filetypes()
     if suffix and suffix not in formats:
         raise ThorInputError(
-            f"{name} {cut(path)}: unknown image format '.{cut(suffix)}' "
+            f"{name} {path}: unknown image format '.{cut(suffix)}' "
             f"(matplotlib writes {', '.join(sorted(formats))})")
     return path
 
