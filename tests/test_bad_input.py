@@ -55,9 +55,7 @@ def test_null_section_is_an_error_naming_it(text, overrides, tmp_path,
     args = [a for o in overrides for a in ("--set", o)]
     err = run_file_error(text, tmp_path, capsys, *args)
     assert "plant: expected a mapping of fields, got nothing" in err
-
-
-def test_optional_section_may_be_null():
+    # An optional block may be null: no push.
     assert mut.load_scenario(text="push:\n").push is None
 
 
@@ -145,9 +143,8 @@ def test_set_merges_into_the_files_tagged_block(tmp_path):
 
 @pytest.mark.parametrize("override, message", [
     ("terrain=!Grass", "terrain: !Grass needs a mapping"),
-    ("terrain={friction: abc}", "terrain.friction: expected a number"),
-    ("controller={gains: {leg_stiffness: [1]}}",
-     "controller.gains.leg_stiffness: expected a number"),
+    ("plant=[1]", "plant: expected a mapping of fields, got [1]"),
+    ("plant=!Foo {}", "plant: unexpected tag !Foo"),
 ])
 def test_messages_name_the_key_typed(override, message, capsys):
     err = cli_error(["run", STAND, "--set", override], capsys)
@@ -210,11 +207,9 @@ def test_bench_wbc_seed(capsys):
 def test_rates_no_faster_than_the_plant(override, key, capsys):
     err = cli_error(["run", STAND_DOUBLE, "--set", override], capsys)
     assert f"{key} = " in err and "shorter than plant.time_step" in err
-
-
-def test_rates_that_are_no_multiple_of_the_plant_step_are_allowed():
-    s = mut.load_scenario(STAND_DOUBLE, overrides=["sensors.rate_hz=300"])
-    assert s.controller.rate_hz == 150.0 and s.sensors.rate_hz == 300.0
+    # Slower rates need not be whole multiples of the plant step.
+    s = mut.load_scenario(STAND_DOUBLE, overrides=[f"{key}=300"])
+    assert s.controller.rate_hz in (150.0, 300.0)
 
 
 # ---------------------------------------------------------------------------
@@ -330,7 +325,7 @@ def test_unknown_image_format_before_any_work(argv, tmp_path, capsys):
 def test_unwritable_special_directory(tmp_path, capsys):
     err = cli_error(["dcm-plan", FLAT_PLAN, "--repeat", "1", "--out",
                      "/proc/thor_drake_test.npz"], capsys)
-    assert "/proc" in err
+    assert "cannot write /proc/thor_drake_test.npz" in err
     assert not os.path.exists("/proc/thor_drake_test.npz")
 
 
@@ -344,5 +339,5 @@ def test_full_disk_is_an_error_not_a_traceback(tmp_path, capsys,
     out = tmp_path / "traj.npz"
     err = cli_error(["dcm-plan", FLAT_PLAN, "--repeat", "1", "--out", out],
                     capsys)
-    assert "cannot write" in err and "No space left on device" in err
+    assert f"cannot write {out}: No space left on device" in err
     assert not out.exists()

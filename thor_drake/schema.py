@@ -19,6 +19,7 @@ dict[str, T], Optional[T] and Union[dataclasses...] (selected in YAML by a
 ``!ClassName`` tag, as in Drake).
 """
 
+import contextlib
 import dataclasses
 import math
 import re
@@ -96,6 +97,17 @@ def check_plot_path(path, name: str = "--plot"):
             f"{name} {path}: unknown image format '.{cut(suffix)}' "
             f"(matplotlib writes {', '.join(sorted(formats))})")
     return path
+
+
+@contextlib.contextmanager
+def writing(path):
+    """Turns an OSError while writing ``path`` (a full disk, a special
+    file system) into ThorInputError "cannot write PATH: reason"."""
+    try:
+        yield
+    except OSError as e:
+        raise ThorInputError(
+            f"cannot write {path}: {e.strerror or e}") from None
 
 
 class _Tagged:

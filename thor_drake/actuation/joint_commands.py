@@ -5,7 +5,7 @@ import math
 import sys
 
 from thor_drake.errors import ThorInputError
-from thor_drake.schema import check_plot_path
+from thor_drake.schema import check_plot_path, writing
 
 
 def add_parser(subparsers) -> None:
@@ -77,11 +77,13 @@ def _chirp(args) -> int:
     if args.plot:
         from thor_drake.viz.joint_plots import plot_chirp
 
-        plot_chirp(logs, args.plot)
+        with writing(args.plot):
+            plot_chirp(logs, args.plot)
     if args.plot_velocity:
         from thor_drake.viz.joint_plots import plot_velocity_estimates
 
-        plot_velocity_estimates(logs, figures, args.plot_velocity)
+        with writing(args.plot_velocity):
+            plot_velocity_estimates(logs, figures, args.plot_velocity)
     json.dump(figures, sys.stdout, indent=2)
     print()
     return 0

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from thor_drake.errors import ThorInputError
-from thor_drake.schema import check_plot_path, check_seed
+from thor_drake.schema import check_plot_path, check_seed, writing
 
 
 def add_parser(subparsers) -> None:
@@ -136,7 +136,8 @@ def run_bode(*, closed_loop=False, kd=None, notch_hz=249.0,
                   ("continuous eqs. 2.16-2.19", Tc, ":")]
         title = "SEA force loop f/f_d (ends locked)"
     if plot is not None:
-        frequency.save_bode(plot, f, curves, title=title)
+        with writing(plot):
+            frequency.save_bode(plot, f, curves, title=title)
     return _finite(result)
 
 
@@ -187,9 +188,10 @@ def run_sysid(*, closed_loop=False, friction=False, duration=30.0,
         curves = [("H1 estimate", H, ".")]
         if model is not None:
             curves.append((label, model[keep], "-"))
-        frequency.save_bode(plot, f, curves, title="SEA sysid (" + (
-            "closed" if closed_loop else "open") + " loop, friction " + (
-            "on" if friction else "off") + ")")
+        with writing(plot):
+            frequency.save_bode(plot, f, curves, title="SEA sysid (" + (
+                "closed" if closed_loop else "open") + " loop, friction " + (
+                "on" if friction else "off") + ")")
     return _finite(result)
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from thor_drake.errors import ThorInputError
-from thor_drake.schema import check_count, check_plot_path
+from thor_drake.schema import check_count, check_plot_path, writing
 
 #: Most planner runs for a median: 1000 runs of the 2 ms Sec. 4.6 case
 #: take 2 s (the ZmpPlanner benchmark runs each of its 4 timings this often).
@@ -111,10 +111,12 @@ def run_dcm_plan(*, plan, constant_omega=False, out=None, plot=None,
         "outputs": {},
     }
     if out is not None:
-        io.save_npz_atomic(out, **traj.arrays())
+        with writing(out):
+            io.save_npz_atomic(out, **traj.arrays())
         result["outputs"]["npz"] = str(out)
     if fig is not None:
-        io.save_figure_atomic(fig, plot, dpi=110)
+        with writing(plot):
+            io.save_figure_atomic(fig, plot, dpi=110)
         result["outputs"]["plot"] = str(plot)
     return result
 
