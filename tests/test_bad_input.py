@@ -232,7 +232,7 @@ def test_rates_no_faster_than_the_plant(override, key, capsys):
     (["dcm-plan", FLAT_PLAN, "--repeat", "100000000"],
      "--repeat must be an integer in [1, 1000]"),
     (["bench", "wbc", "--ticks", "1000000000"],
-     "--ticks must be an integer in [10, 100000]"),
+     "--ticks must be an integer in [10, 20000]"),
 ])
 def test_sizes_are_bounded_before_any_work(argv, message, capsys):
     assert message in cli_error(argv, capsys)

@@ -36,9 +36,7 @@ def add_parser(subparsers) -> None:
 def _run(args) -> int:
     from thor_drake.errors import ThorInputError
     from thor_drake.run import run
-    from thor_drake.scenario import load_scenario
-
-    from thor_drake.scenario import check_run_duration
+    from thor_drake.scenario import check_run_duration, load_scenario
 
     if args.duration is not None and not (args.duration >= 0):
         raise ThorInputError(f"--duration must be >= 0, got {args.duration}")

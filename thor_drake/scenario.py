@@ -64,7 +64,8 @@ class InitialState:
 
 @dc.dataclass
 class SensorConfig:
-    """Station sensor models (noise is seeded by ``Scenario.random_seed``).
+    """Station sensor models (noise is seeded by ``Scenario.random_seed``;
+    every noise RMS must be >= 0).
 
     Attributes:
         noise: master switch for all sensor noise.
@@ -74,7 +75,6 @@ class SensorConfig:
             differentiated encoder signal (Sec. 3.6.2's encoder derivative;
             50 Hz like D(s) of Sec. 2.3.4).
         ahrs_orientation_noise_rad: AHRS attitude noise, RMS per axis
-            (every noise figure is >= 0)
             (assumption: a MEMS AHRS of the 3DM-GX3 class, about 0.5 deg).
         ahrs_gyro_noise_rad_s: AHRS angular-velocity noise, RMS per axis
             (assumption: 0.01 rad/s).

@@ -34,9 +34,10 @@ DIRECTIONS = {"x": (1.0, 0.0), "-x": (-1.0, 0.0), "y": (0.0, 1.0),
 #: --max-impulse / 2^(MAX_BISECTION_RUNS - 1), so a sweep is at most 12
 #: simulations (each about 8 s simulated with the defaults).
 MAX_BISECTION_RUNS = 12
-#: Most controller ticks of ``bench wbc``: about 1 ms each with the
-#: quadprog reference, so 100 000 ticks take under 2 minutes.
-MAX_BENCH_TICKS = 100_000
+#: Most controller ticks of ``bench wbc``: a tick and its quadprog
+#: reference took about 2 ms on a busy 2-core machine, so 20 000 ticks
+#: (66 times the default) take under a minute.
+MAX_BENCH_TICKS = 20_000
 
 
 def add_parser(subparsers) -> None:
