@@ -40,11 +40,13 @@ def add_parser(subparsers) -> None:
 def _run(args) -> int:
     from thor_drake.errors import ThorInputError
     from thor_drake.run import run
-    from thor_drake.scenario import load_scenario
+    from thor_drake.scenario import check_run_duration, load_scenario
 
     if args.duration is not None and not (args.duration >= 0):
         raise ThorInputError(f"--duration must be >= 0, got {args.duration}")
     scenario = load_scenario(args.scenario, overrides=args.overrides)
+    if args.duration is not None:
+        check_run_duration(scenario, args.duration, name="--duration")
     result = run(scenario=scenario, duration=args.duration,
                  record=args.record, metrics_path=args.metrics,
                  graphviz=args.graphviz, graphviz_only=args.graphviz_only)
