@@ -173,10 +173,11 @@ def test_long_bad_values_are_cut(capsys):
      "[0, 0.95]"),
     ("terrain: !Gravel {piece_size_max: 100}\n",
      "terrain.piece_size_max must be <= 0.1 m"),
-    ("metrics: {fall_pelvis_height_m: -0.1}\n",
-     "metrics.fall_pelvis_height_m must be in (0, 0.88)"),
-    ("metrics: {fall_pelvis_height_m: 1.5}\n",
-     "metrics.fall_pelvis_height_m must be in (0, 0.88)"),
+    ("metrics: {fall_pelvis_height_min_m: -0.1}\n",
+     "metrics.fall_pelvis_height_min_m must be >= 0"),
+    ("metrics: {fall_pelvis_height_min_m: 0.9, "
+     "fall_pelvis_height_max_m: 1.5}\n",
+     "metrics.fall_pelvis_height_min_m must be below 0.88 m"),
     ("simulation_duration: 1.0\nmetrics: {sample_period_s: 2.0}\n",
      "metrics.sample_period_s (2 s) is longer than the run "
      "(simulation_duration 1 s)"),

@@ -12,6 +12,9 @@ from thor_drake.scenario import load_scenario
 
 DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
 
+#: Short runs: steady-state metrics from t = 0.
+NO_SETTLE = "metrics.settle_time_s=0"
+
 
 @pytest.fixture(scope="module")
 def cm():
@@ -96,6 +99,7 @@ def test_bad_fault_settings_name_the_key(key, value):
 
     with pytest.raises(ThorInputError, match=f"controller.estimator.{key}"):
         s = load_scenario(DIAGRAMS / "stand_double.yaml", overrides=[
+        NO_SETTLE,
             f"controller.estimator.{key}={value}"])
         build_diagram(s)
 
@@ -108,6 +112,7 @@ def test_nan_estimate_counted_as_fallback_and_robot_stands(t):
     from thor_drake.run import run
 
     s = load_scenario(DIAGRAMS / "stand_double.yaml", overrides=[
+        NO_SETTLE,
         f"controller.estimator.inject_nan_at_s={t}"])
     m = run(scenario=s, duration=t + 0.3).metrics
     assert m["qp_failures"] >= 1
@@ -166,15 +171,18 @@ def test_lost_bus_frames_are_not_rejected_setpoints():
     from thor_drake.run import run
 
     s = load_scenario(DIAGRAMS / "stand_double_sea.yaml", overrides=[
+        NO_SETTLE,
         "actuation.bus.drop_probability=0.1"])
     m = run(scenario=s, duration=0.3).metrics
     assert m["bus_frames_dropped"] >= 3
     assert m["rejected_setpoints"] == 0
     assert not m["fell"]
-    m = run(scenario=load_scenario(DIAGRAMS / "stand_double_sea.yaml"),
+    m = run(scenario=load_scenario(DIAGRAMS / "stand_double_sea.yaml",
+                                  overrides=[NO_SETTLE]),
             duration=0.05).metrics
     assert m["bus_frames_dropped"] == 0
-    m = run(scenario=load_scenario(DIAGRAMS / "stand_double.yaml"),
+    m = run(scenario=load_scenario(DIAGRAMS / "stand_double.yaml",
+                                  overrides=[NO_SETTLE]),
             duration=0.05).metrics
     assert m["bus_frames_dropped"] == 0 and m["rejected_setpoints"] == 0
 
@@ -315,7 +323,8 @@ def _response_to_push(point, impulse_ns=8.0):
     from thor_drake.run import run
     from thor_drake.scenario import Push
 
-    s = load_scenario(DIAGRAMS / "stand_double.yaml")
+    s = load_scenario(DIAGRAMS / "stand_double.yaml",
+                                  overrides=[NO_SETTLE])
     s.push = Push(time_s=0.3, duration_s=0.1, point_m=list(point),
                   force_n=[impulse_ns / 0.1, 0.0, 0.0])
     r = run(scenario=s, duration=0.6)
@@ -481,7 +490,8 @@ def test_single_support_works_the_stance_leg_above_its_rating():
     stays below the rating everywhere."""
     from thor_drake.run import run
 
-    s = load_scenario(DIAGRAMS / "stand_single.yaml")
+    s = load_scenario(DIAGRAMS / "stand_single.yaml",
+                                  overrides=[NO_SETTLE])
     s.push = None
     m = run(scenario=s, duration=3.0).metrics
     over = m["actuator_over_rating_s"]
@@ -489,7 +499,8 @@ def test_single_support_works_the_stance_leg_above_its_rating():
     assert over["l_hip_act1"] == 0 and over["l_knee_pitch_act"] == 0
     assert m["actuator_over_rating_max_s"] == max(over.values())
     assert m["actuator_force_peak_n"]["r_hip_act1"] > 640.0
-    m = run(scenario=load_scenario(DIAGRAMS / "stand_double.yaml"),
+    m = run(scenario=load_scenario(DIAGRAMS / "stand_double.yaml",
+                                  overrides=[NO_SETTLE]),
             duration=1.0).metrics
     assert m["actuator_over_rating_max_s"] == 0.0
     assert 400.0 < m["actuator_force_peak_n"]["r_knee_pitch_act"] < 640.0
@@ -501,7 +512,8 @@ def test_sea_rating_reads_the_spring_forces():
     share, like the ideal J^-T tau (~570 N)."""
     from thor_drake.run import run
 
-    s = load_scenario(DIAGRAMS / "stand_double_sea.yaml")
+    s = load_scenario(DIAGRAMS / "stand_double_sea.yaml",
+                                  overrides=[NO_SETTLE])
     r = run(scenario=s, duration=0.3)
     bank = r.built.info.sea_chain.bank
     f = bank.GetOutputPort("actuator_force").Eval(

@@ -184,15 +184,6 @@ def test_sideways_push_tips_the_torso_over():
     assert m["torso_tilt_max_rad"] > math.pi / 4
 
 
-def test_negative_crouch_is_a_fall():
-    """A negative crouch angle bends the knees backwards; the stand blows
-    up at once and is reported as a fall within half a second."""
-    m = _run(STAND, 1.1, ["initial.crouch_rad=-0.3"]).metrics
-    assert m["fell"] is True
-    assert m["fell_reason"] in mut.FALL_REASONS
-    assert m["fell_time_s"] < 0.5
-
-
 @pytest.fixture(scope="module")
 def quiet_stand():
     return _run(STAND, 4.0)

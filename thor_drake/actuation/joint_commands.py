@@ -67,12 +67,12 @@ def _chirp(args) -> int:
     if not -0.5 < args.mass_error < 1.0:
         raise ThorInputError(
             f"--mass-error must be in (-0.5, 1), got {args.mass_error}")
+    check_outputs({"--plot": args.plot or None,
+                   "--plot-velocity": args.plot_velocity or None})
     for flag, path in (("--plot", args.plot),
                        ("--plot-velocity", args.plot_velocity)):
         if path:
             check_plot_path(path, flag)
-    check_outputs({"--plot": args.plot or None,
-                   "--plot-velocity": args.plot_velocity or None})
     figures, logs = hip_chirp(duration=args.duration,
                               mass_error=args.mass_error)
     if args.plot:

@@ -85,9 +85,9 @@ def run_dcm_plan(*, plan, constant_omega=False, out=None, plot=None,
     from thor_drake.planning.footsteps import FootstepPlan
 
     check_count("--repeat", repeat, 1, MAX_REPEAT)
+    io.check_outputs({"--out": out, "--plot": plot})
     if plot is not None:
         check_plot_path(plot)
-    io.check_outputs({"--out": out, "--plot": plot})
     fp = FootstepPlan.load(plan)
     cfg = dcm.DcmPlannerConfig(constant_omega=constant_omega)
     traj = dcm.plan_dcm(fp, cfg)

@@ -195,8 +195,9 @@ class PushArrow(LeafSystem):
         self._body = (plant.GetBodyByName(push.body, robot_instance)
                       if robot_instance is not None
                       else plant.GetBodyByName(push.body))
-        self._point = np.asarray(getattr(push, "point_m", [0.0, 0.0, 0.0]),
-                                 dtype=float)
+        from thor_drake.scenario import push_point
+
+        self._point = np.asarray(push_point(push), dtype=float)
         self._t0 = push.time_s
         self._t1 = push.time_s + push.duration_s
         force = np.asarray(push.force_n, dtype=float)
