@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from thor_drake.errors import ThorInputError
+from thor_drake.schema import check_plot_path, check_seed, writing
 
 
 #: ``thor-drake sea --help`` text (plain: argparse prints it verbatim).
@@ -101,6 +102,7 @@ def run_bode(*, closed_loop=False, kd=None, notch_hz=249.0,
     from thor_drake.analysis import frequency
 
     if plot is not None:
+        check_plot_path(plot)
         io.check_writable(plot)
     if kd is not None and not (math.isfinite(kd) and kd >= 0):
         raise ThorInputError(f"--kd must be >= 0, got {kd}")
@@ -150,7 +152,8 @@ def run_bode(*, closed_loop=False, kd=None, notch_hz=249.0,
                   ("continuous eqs. 2.16-2.19", Tc, ":")]
         title = "SEA force loop f/f_d (ends locked)"
     if plot is not None:
-        frequency.save_bode(plot, f, curves, title=title)
+        with writing(plot):
+            frequency.save_bode(plot, f, curves, title=title)
     return _finite(result)
 
 
@@ -162,7 +165,9 @@ def run_sysid(*, closed_loop=False, friction=False, duration=30.0,
     from thor_drake.analysis import frequency, sysid
 
     if plot is not None:
+        check_plot_path(plot)
         io.check_writable(plot)
+    check_seed("--seed", seed)
     if not (math.isfinite(duration) and 2.0 <= duration <= 600.0):
         raise ThorInputError(
             f"--duration must be within [2, 600] s, got {duration}")
@@ -199,9 +204,10 @@ def run_sysid(*, closed_loop=False, friction=False, duration=30.0,
         curves = [("H1 estimate", H, ".")]
         if model is not None:
             curves.append((label, model[keep], "-"))
-        frequency.save_bode(plot, f, curves, title="SEA sysid (" + (
-            "closed" if closed_loop else "open") + " loop, friction " + (
-            "on" if friction else "off") + ")")
+        with writing(plot):
+            frequency.save_bode(plot, f, curves, title="SEA sysid (" + (
+                "closed" if closed_loop else "open") + " loop, friction " + (
+                "on" if friction else "off") + ")")
     return _finite(result)
 
 
