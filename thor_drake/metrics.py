@@ -255,6 +255,25 @@ def fall_metrics(r: RunLogs) -> dict:
     }
 
 
+def sole_tilt_metrics(r: RunLogs) -> dict:
+    """``stance_sole_tilt_max_rad``: the largest angle from vertical of the
+    z axis of a sole that is in contact, over the steady window: a foot
+    tipping onto an edge shows here (on level ground)."""
+    if not r.steady_state:
+        return {"stance_sole_tilt_max_rad": None}
+    worst = []
+    names = [cv.SOLE_BODIES[f] for f in cv.FEET]
+    rows = [r.contact_row(f"contact_{f}") > 0.5 for f in cv.FEET]
+    for i, poses in enumerate(r.body_poses()):
+        if not r.steady[i]:
+            continue
+        for k, name in enumerate(names):
+            if rows[k][i]:
+                z = poses[name].rotation().matrix()[2, 2]
+                worst.append(math.acos(float(np.clip(z, -1.0, 1.0))))
+    return {"stance_sole_tilt_max_rad": _none_if_empty(worst, np.max)}
+
+
 def contact_metrics(r: RunLogs) -> dict:
     """Vertical contact force in steady state, against the weight."""
     weight = r.mass_kg() * GRAVITY
@@ -471,7 +490,8 @@ def rating_metrics(r: RunLogs) -> dict:
 
 
 CONTRIBUTORS: list[Callable[[RunLogs], dict]] = [
-    run_metrics, fall_metrics, contact_metrics, torque_metrics,
+    run_metrics, fall_metrics, contact_metrics, sole_tilt_metrics,
+    torque_metrics,
     joint_velocity_metrics, controller_metrics, bus_metrics, rating_metrics,
     walk_metrics]
 
