@@ -342,3 +342,14 @@ def test_full_disk_is_an_error_not_a_traceback(tmp_path, capsys,
                     capsys)
     assert f"cannot write {out}: No space left on device" in err
     assert not out.exists()
+
+
+def test_run_api_bounds_the_duration():
+    """run() from Python is bounded like the command line: a 1e9 s run is
+    an input error before any work."""
+    from thor_drake.run import run
+    from thor_drake.scenario import load_scenario
+
+    s = load_scenario(STAND)
+    with pytest.raises(ThorInputError, match="duration must be <= 600"):
+        run(scenario=s, duration=1e9)

@@ -71,6 +71,7 @@ def test_installed_package_runs_outside_the_source_tree(tmp_path):
     run = subprocess.run(
         [str(venv / "bin" / "thor-drake"), "run",
          str(REPO / "diagrams" / "stand.yaml"), "--duration", "0.05",
+         "--set", "metrics.settle_time_s=0",
          "--metrics", "out.json"],
         capture_output=True, text=True, env=env, cwd=elsewhere)
     assert run.returncode == 0, run.stderr

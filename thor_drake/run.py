@@ -95,6 +95,9 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
 
         raise ThorInputError(f"duration must be >= 0, got {duration}")
     if not graphviz_only:
+        from thor_drake.scenario import check_run_duration
+
+        check_run_duration(scenario, duration, name=name)
         check_duration(scenario, duration, name=name)
     meshcat = make_meshcat() if record else None
     built = build_diagram(scenario, meshcat=meshcat)

@@ -22,8 +22,9 @@ foot_force_error_rms_n      N     optimized (QP) against measured (F/T)
                                   loaded foot, RMS after the walk starts
                                   (Fig. 3.10)
 touchdown_latency_ms_max,   ms    from the first true contact force above
-touchdown_latency_ms_mean         5 N after lift-off (contact results,
-                                  1 kHz) to the detected touchdown
+touchdown_latency_ms_mean         5 N after the sole has left the ground
+                                  (below 0.5 N; contact results, 1 kHz)
+                                  to the detected touchdown
 touchdowns_before_contact   --    detections with no true contact before
 early_touchdowns,           --    touchdowns more than
 late_touchdowns                   ``touchdown_on_time_s`` before/after the
@@ -51,6 +52,8 @@ LOADED_FOOT_N = 20.0
 COP_MIN_LOAD_N = 100.0
 #: True contact force that marks a touchdown (N).
 TRUE_CONTACT_N = 5.0
+#: True contact force below which a lifted sole counts as in the air (N).
+AIRBORNE_N = 0.5
 
 
 def _find(diagram, name):
@@ -133,9 +136,14 @@ def walk_metrics(built, root_context) -> dict:
             k = cv.FEET.index(e["foot"])
             if e.get("touchdown_s") is None:
                 continue
-            win = (tf > e["lift_off_s"] + 0.05) & (tf <= e["touchdown_s"]
-                                                  + 0.5)
-            hit = np.flatnonzero(win & (F[4 + k] > TRUE_CONTACT_N))
+            # The sole's first true airborne sample after lift-off, then
+            # its first true contact above TRUE_CONTACT_N after that.
+            f = F[4 + k]
+            after = tf >= e["lift_off_s"]
+            air = np.flatnonzero(after & (f <= AIRBORNE_N))
+            t_air = tf[air[0]] if air.size else np.inf
+            win = (tf > t_air) & (tf <= e["touchdown_s"] + 0.5)
+            hit = np.flatnonzero(win & (f > TRUE_CONTACT_N))
             if hit.size:
                 t_true = float(tf[hit[0]])
                 e["true_contact_s"] = t_true
