@@ -93,15 +93,9 @@ def test_state_machine_walks_two_steps_with_early_touchdowns(cm):
     assert e["touchdown_s"] - t_hit <= 3 * PERIOD + 1e-9
     # The schedule shifted: step 1 starts at the touchdown.
     assert st.t0 == pytest.approx(e["touchdown_s"])
-    # The landed foot's weight ramps up from near zero; the estimator
-    # anchors on it only once it is fully loaded.
+    # The landed foot's weight ramps up from near zero.
     w = beh.GetOutputPort("support_state").Eval(ctx)
     assert 0.0 < w[0] < 1.0 and w[1] == 1.0
-    anchored = beh.GetOutputPort("estimator_contact").Eval(ctx)
-    np.testing.assert_array_equal(anchored, [0.0, 1.0])
-    sim.AdvanceTo(st.t_land + beh._cfg.load_s + PERIOD)
-    anchored = beh.GetOutputPort("estimator_contact").Eval(ctx)
-    np.testing.assert_array_equal(anchored, [1.0, 1.0])
 
 
 def test_late_touchdown_goes_to_safe_stand(cm):

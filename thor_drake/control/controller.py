@@ -118,9 +118,8 @@ def add_whole_body_controller(builder, station, info, scenario):
     for name in ("joint_position_measured", "joint_velocity_estimated",
                  "imu_orientation", "imu_angular_velocity"):
         builder.Connect(station.GetOutputPort(name), est.GetInputPort(name))
-    builder.Connect(beh.GetOutputPort(
-        "estimator_contact" if beh.HasOutputPort("estimator_contact")
-        else "support_state"), est.GetInputPort("support_state"))
+    builder.Connect(beh.GetOutputPort("support_state"),
+                    est.GetInputPort("support_state"))
     builder.Connect(wbc.GetOutputPort("qdd_optimized"),
                     est.GetInputPort("qdd_optimized"))
     builder.Connect(est.GetOutputPort("state_estimated"),

@@ -270,7 +270,6 @@ class StepBehavior(LeafSystem):
         output_ports:
         - task_references   (abstract TaskReferences)
         - support_state     (2, contact weights [left, right])
-        - estimator_contact (2, 1 for a foot the estimator may anchor on)
         - dcm_reference     (3)
         - ecmp_reference    (3, the plan's eCMP: the CoP reference)
         - walk_status       (3: [mode index in MODES, step, replans])
@@ -337,12 +336,6 @@ class StepBehavior(LeafSystem):
                                    self.time_ticket()})
         self.DeclareVectorOutputPort(
             "support_state", 2, self._calc_support,
-            prerequisites_of_calc={self.all_state_ticket(),
-                                   self.time_ticket()})
-        self.DeclareVectorOutputPort(
-            "estimator_contact", 2,
-            lambda c, o: o.SetFromVector(self.estimator_contact(
-                self._get(c), c.get_time())),
             prerequisites_of_calc={self.all_state_ticket(),
                                    self.time_ticket()})
         self.DeclareVectorOutputPort(
@@ -572,20 +565,6 @@ class StepBehavior(LeafSystem):
             if ramp < 1.0:
                 w[st.land_foot] = min(w[st.land_foot], max(ramp, 0.05))
         return w
-
-    def estimator_contact(self, st: WalkState, t: float) -> np.ndarray:
-        """1 for each foot the state estimator may anchor its pelvis
-        estimate on (eq. 3.27): in contact and past its load ramp.  A
-        landing foot is left out until it is fully loaded (flat on the
-        ground), so its contact points are latched where they rest, not
-        where the first corner touched."""
-        w = self.support(st, t)
-        out = (w > 0.0).astype(float)
-        if st.land_foot >= 0 and t - st.t_land < self._cfg.load_s:
-            out[st.land_foot] = 0.0
-        if not out.any():
-            out = (w > 0.0).astype(float)
-        return out
 
     def _safe_swing(self, st):
         return st.swing_foot if st.swing_foot >= 0 else 0
