@@ -193,24 +193,3 @@ def test_estimator_nan_injection(cm):
     sim.AdvanceTo(0.019)
     assert np.all(np.isfinite(est.GetOutputPort("state_estimated").Eval(
         ctx)))
-
-
-def test_landing_anchors_level_a_pitched_sole():
-    """A sole that lands pitched 2 deg about its heel: with levelling all
-    four anchors sit at the heel's height (the toe would otherwise be
-    anchored 0.25 sin(2 deg) = 8.7 mm high); without it, eq. 3.27 as is."""
-    th = math.radians(2.0)
-    corners = wbc.SOLE_CORNERS.T.copy()           # heel at x = -0.09
-    R = np.array([[math.cos(th), 0, math.sin(th)], [0, 1, 0],
-                  [-math.sin(th), 0, math.cos(th)]])
-    heel = corners[0].copy()
-    pts = (corners - heel) @ R.T + heel           # pitched about the heel
-    pelvis = np.array([0.1, 0.0, 0.8])
-    p_rel = pts - pelvis
-    flat = mut.landing_anchors(pelvis, p_rel)
-    np.testing.assert_allclose(flat[:, 2], pts[:, 2].min(), atol=1e-15)
-    np.testing.assert_allclose(flat[:, 0:2], pts[:, 0:2], atol=1e-15)
-    raw = mut.landing_anchors(pelvis, p_rel, level=False)
-    np.testing.assert_allclose(raw, pts, atol=1e-15)
-    assert raw[:, 2].max() - raw[:, 2].min() == pytest.approx(
-        0.25 * math.sin(th), rel=1e-9)

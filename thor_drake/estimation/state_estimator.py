@@ -75,13 +75,6 @@ class KalmanEstimator:
             the kinematic pelvis (eq. 3.27) by ~7 mm per sample.  0.5 Hz
             leaves ~0.03 deg.  0 uses the raw AHRS attitude (eq. 3.27 as
             written).
-        level_landing_anchors: at heel-strike, latch the landed sole's four
-            contact points at the height of its lowest one (the sole lands
-            on a level surface and settles flat), instead of where they
-            are at the instant of contact.  A sole that lands pitched by
-            theta anchors its far corners up to L sin(theta) high (L =
-            0.25 m: 4 mm at 1 deg), and the pelvis estimate climbs by a
-            fraction of that at every step.  False: eq. 3.27 as written.
         inject_nan_at_s: fault injection time (s); negative disables it.
         inject_nan_duration_s: how long the injected NaN lasts (s), rounded
             up to whole estimator ticks.  Default one period of THOR's
@@ -95,7 +88,6 @@ class KalmanEstimator:
     base_accel_std: float = 5.0
     base_velocity_std: float = 0.02
     attitude_filter_hz: float = 0.5
-    level_landing_anchors: bool = True
     inject_nan_at_s: float = -1.0
     inject_nan_duration_s: float = 1.0 / 150.0
 
@@ -146,17 +138,6 @@ def pelvis_velocity_from_contacts(w_world, p_rel, R_WP, J_P, qdot):
     n = len(p_rel)
     vc = (np.kron(np.eye(n), R_WP) @ J_P @ qdot).reshape(-1, 3)
     return np.mean(-np.cross(w_world, p_rel) - vc, axis=0)
-
-
-def landing_anchors(pelvis, p_rel, *, level: bool = True) -> np.ndarray:
-    """World anchors of a landed sole's contact points at heel-strike:
-    ``pelvis + p_rel`` (eq. 3.27 read backwards; ``p_rel`` (4, 3) the
-    points from the pelvis, world axes), with ``level`` all four at the
-    height of the lowest (the sole settles flat on a level surface)."""
-    a = np.asarray(pelvis, float) + np.asarray(p_rel, float)
-    if level:
-        a[:, 2] = a[:, 2].min()
-    return a
 
 
 def kalman_step(v_prev, u, y, dt, K):
@@ -309,9 +290,7 @@ class StateEstimator(LeafSystem):
                                                pelvis)
             for k in range(2):
                 if active[k] and not flags[1 + k]:   # heel-strike: re-latch
-                    anchors[4 * k:4 * k + 4] = landing_anchors(
-                        pelvis, p_rel[4 * k:4 * k + 4],
-                        level=cfg.level_landing_anchors)
+                    anchors[4 * k:4 * k + 4] = pelvis + p_rel[4 * k:4 * k + 4]
         flags[1:] = active
         pelvis = self._pelvis_from_anchors(anchors, p_rel, active, pelvis)
         # Velocities (eqs. 3.28-3.29), process input = last QP qdd.
