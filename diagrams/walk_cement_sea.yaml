@@ -2,8 +2,12 @@
 # setpoints go over the 500 Hz bus to the joint impedance controllers, the
 # force loop (PID + feedforward + notch + DOB) and the series elastic
 # actuators of the legs; the upper body runs on stiff PD servos.  The plant
-# steps at the 2 kHz force-loop rate (docs/sea.md).  Same plan, same
-# controller block as walk_cement.yaml.
+# steps at the 2 kHz force-loop rate (docs/sea.md).  Same plan and gains as
+# walk_cement.yaml, plus what the hardware ran between the QP and the bus
+# (Sec. 3.6.1): the eq. 3.23-3.24 setpoint conditioning (velocity setpoints
+# by leaky integration, alpha = 75) with more inner-loop damping on the
+# legs.  Without it the swing ankle does not hold the sole's orientation
+# (docs/walking.md).  Not yet to the walking figures: docs/walking.md.
 simulation_duration: 35.0
 plant:
   time_step: 0.0005
@@ -15,6 +19,10 @@ actuation: !SeaActuation {}
 controller: !WholeBodyQp
   rate_hz: 150.0
   solver: quadprog
+  low_level:
+    leg_damping: 10.0
+    ankle_damping: 4.0
+  setpoints: {}
   behavior: !Walk
     plan: plans/walk_cement.yaml
     start_time_s: 1.0
