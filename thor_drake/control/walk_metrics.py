@@ -22,9 +22,10 @@ foot_force_error_rms_n      N     optimized (QP) against measured (F/T)
                                   loaded foot, RMS after the walk starts
                                   (Fig. 3.10)
 touchdown_latency_ms_max,   ms    from the first true contact force above
-touchdown_latency_ms_mean         5 N after the sole has left the ground
-                                  (below 0.5 N; contact results, 1 kHz)
-                                  to the detected touchdown
+touchdown_latency_ms_mean         5 N after the sole's last airborne
+                                  sample (below 0.5 N) before the detected
+                                  touchdown (contact results, 1 kHz) to
+                                  that detection
 touchdowns_before_contact   --    detections with no true contact before
 early_touchdowns,           --    touchdowns more than
 late_touchdowns                   ``touchdown_on_time_s`` before/after the
@@ -136,12 +137,14 @@ def walk_metrics(built, root_context) -> dict:
             k = cv.FEET.index(e["foot"])
             if e.get("touchdown_s") is None:
                 continue
-            # The sole's first true airborne sample after lift-off, then
-            # its first true contact above TRUE_CONTACT_N after that.
+            # The contact that was detected: the sole's last true airborne
+            # sample between lift-off and the detection, then its first
+            # true contact above TRUE_CONTACT_N after that.  (An earlier
+            # scuff of the swing foot is a contact of its own.)
             f = F[4 + k]
-            after = tf >= e["lift_off_s"]
-            air = np.flatnonzero(after & (f <= AIRBORNE_N))
-            t_air = tf[air[0]] if air.size else np.inf
+            swing = (tf >= e["lift_off_s"]) & (tf <= e["touchdown_s"])
+            air = np.flatnonzero(swing & (f <= AIRBORNE_N))
+            t_air = tf[air[-1]] if air.size else np.inf
             win = (tf > t_air) & (tf <= e["touchdown_s"] + 0.5)
             hit = np.flatnonzero(win & (f > TRUE_CONTACT_N))
             if hit.size:
