@@ -26,7 +26,10 @@ touchdown_latency_ms_mean         5 N after the sole's last airborne
                                   sample (below 0.5 N) before the detected
                                   touchdown (contact results, 1 kHz) to
                                   that detection
-touchdowns_before_contact   --    detections with no true contact before
+touchdowns_before_contact   --    detections with no true contact force
+                                  above 0.5 N since the last airborne
+                                  sample (a latency is negative when the
+                                  detection came between 0.5 and 5 N)
 early_touchdowns,           --    touchdowns more than
 late_touchdowns                   ``touchdown_on_time_s`` before/after the
                                   planned time (a late one past the limit
@@ -147,17 +150,21 @@ def walk_metrics(built, root_context) -> dict:
             t_air = tf[air[-1]] if air.size else np.inf
             win = (tf > t_air) & (tf <= e["touchdown_s"] + 0.5)
             hit = np.flatnonzero(win & (f > TRUE_CONTACT_N))
+            # Detected before any true contact: no true force above
+            # AIRBORNE_N between the last airborne sample and the detection.
+            touching = (tf > t_air) & (tf <= e["touchdown_s"]) & (
+                f > AIRBORNE_N)
+            if not touching.any():
+                before += 1
             if hit.size:
                 t_true = float(tf[hit[0]])
                 e["true_contact_s"] = t_true
+                # Negative when detected while the true force was still
+                # between AIRBORNE_N and TRUE_CONTACT_N.
                 e["detection_latency_ms"] = 1e3 * (e["touchdown_s"] - t_true)
-                if t_true > e["touchdown_s"]:
-                    before += 1
-                else:
-                    lat.append(e["detection_latency_ms"])
+                lat.append(e["detection_latency_ms"])
             else:
                 e["true_contact_s"] = None
-                before += 1
     out["touchdown_latency_ms_max"] = float(max(lat)) if lat else None
     out["touchdown_latency_ms_mean"] = float(np.mean(lat)) if lat else None
     out["touchdowns_before_contact"] = before
