@@ -129,3 +129,50 @@ def test_plan_random_cli(tmp_path, capsys):
     assert main(["plan", "random", "--seed", "1", "--steps", "0", "--out",
                  str(out2)]) == 2
     assert "--steps" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_walking_figures_example(tmp_path):
+    """examples/walking_figures.py on a one-step plan (the left foot
+    swings): the three figures are written, and their series are
+    physical: the left sole carries nothing while it swings, and in the
+    final stance each foot carries about half the weight, measured and
+    optimized alike."""
+    import importlib.util
+
+    import numpy as np
+
+    from thor_drake.control.walk_plots import walk_series
+
+    plan = tmp_path / "one_left.yaml"
+    plan.write_text(
+        "initial:\n  left_foot: [0.0, 0.095, 0.0, 0.0]\n"
+        "  right_foot: [0.0, -0.095, 0.0, 0.0]\n"
+        "com_height_m: 0.80\nsingle_support_com_height_m: 0.80\n"
+        "final_double_support_s: 1.5\n"
+        "steps:\n  - {foot: left, pose: [0.15, 0.095, 0.0, 0.0], "
+        "duration_s: 3.0, double_support_s: 1.1, swing_apex_m: 0.08}\n")
+    spec = importlib.util.spec_from_file_location(
+        "walking_figures", ROOT / "examples" / "walking_figures.py")
+    ex = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ex)
+    out = tmp_path / "figs"
+    m = ex.run(out_dir=out, plan=plan, duration=7.0)
+    assert m["steps_completed"] == 1 and not m["fell"]
+    for name in ("fig3_9_dcm.png", "fig3_10_left_foot_force.png",
+                 "fig3_11_cop.png", "walk_metrics.json"):
+        assert (out / name).stat().st_size > 1000, name
+    # The series themselves, from a second short run of the same plan.
+    s = load_scenario(WALK, overrides=[f"controller.behavior.plan={plan}"])
+    series = walk_series(run(scenario=s, duration=7.0))
+    weight = 60.0 * 9.81
+    ts = series["t_state"]
+    e = m["steps"][0]
+    swing = (ts > e["lift_off_s"] + 0.3) & (ts < e["touchdown_s"] - 0.3)
+    assert np.abs(series["fz_left_measured"][swing]).max() < 10.0
+    end = ts > ts[-1] - 0.5
+    share = series["fz_left_measured"][end].mean() / weight
+    assert 0.3 < share < 0.7
+    t = series["t"]
+    opt = series["fz_left_opt"][t > t[-1] - 0.5].mean() / weight
+    assert abs(opt - share) < 0.05

@@ -1,0 +1,70 @@
+"""Walking on cement in the style of Figs. 3.9-3.11.
+
+Runs ``diagrams/walk_cement.yaml`` (the hardware gait: 0.175 m steps of
+3.5 s) and writes to --out-dir:
+
+  fig3_9_dcm.png                DCM reference, estimated and true; VRP
+  fig3_10_left_foot_force.png   left-foot normal force, QP and F/T
+  fig3_11_cop.png               eCMP reference, optimized and F/T CoP
+  walk_metrics.json
+  walk.html                     (with --record) standalone Meshcat replay
+
+Usage: python examples/walking_figures.py --out-dir OUT [--plan PLAN.yaml]
+       [--duration S] [--record]
+"""
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+from thor_drake import io  # noqa: E402
+from thor_drake.control.walk_plots import plot_walk, walk_series  # noqa
+from thor_drake.errors import ThorInputError  # noqa: E402
+from thor_drake.run import run as run_scenario  # noqa: E402
+from thor_drake.scenario import load_scenario  # noqa: E402
+
+SCENARIO = (Path(__file__).resolve().parents[1] / "diagrams"
+            / "walk_cement.yaml")
+
+
+def run(*, out_dir, plan=None, duration=None, record=False,
+        scenario=SCENARIO) -> dict:
+    """Simulates, then writes the figures and metrics; returns the
+    metrics."""
+    out_dir = io.make_output_dir(out_dir)
+    overrides = [f"controller.behavior.plan={plan}"] if plan else []
+    s = load_scenario(scenario, overrides=overrides)
+    html = out_dir / "walk.html" if record else None
+    result = run_scenario(scenario=s, duration=duration,
+                          record=None if html is None else str(html),
+                          metrics_path=str(out_dir / "walk_metrics.json"))
+    plot_walk(walk_series(result), out_dir)
+    return result.metrics
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out-dir", required=True, help="output folder")
+    p.add_argument("--plan", default=None,
+                   help="another footstep plan (default the scenario's)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time (s); default the scenario's")
+    p.add_argument("--record", action="store_true",
+                   help="also write a standalone Meshcat recording")
+    args = p.parse_args(argv)
+    try:
+        m = run(out_dir=args.out_dir, plan=args.plan,
+                duration=args.duration, record=args.record)
+    except ThorInputError as e:
+        print(f"walking_figures: error: {e}", file=sys.stderr)
+        return 2
+    print(f"steps {m['steps_completed']}/{m['steps_planned']}, fell "
+          f"{m['fell']}, DCM error RMS {m['dcm_error_rms_m']:.4f} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""Walking figures from a finished run (Figs. 3.9-3.11 on cement).
+
+:func:`walk_series` collects, from the loggers of a run with the step
+behaviour, the DCM reference and estimate, the VRP command, the plan's
+eCMP, the optimized and the F/T-measured CoP, the optimized and measured
+left-foot force and the support state; :func:`plot_walk` draws
+
+* ``fig3_9``: DCM reference, estimated and true DCM, VRP command (x, y);
+* ``fig3_10``: left-foot vertical force, optimized (QP) and measured (F/T);
+* ``fig3_11``: CoP reference (eCMP), optimized and measured CoP (x, y).
+"""
+
+import numpy as np
+
+from thor_drake import conventions as cv
+
+
+def _find(diagram, name):
+    try:
+        return diagram.GetSubsystemByName(name)
+    except RuntimeError:
+        return None
+
+
+def walk_series(result) -> dict:
+    """The time series of a walk (arrays, world frame, metres and N)."""
+    from thor_drake.control.walk_metrics import (LOADED_FOOT_N, _cop_point,
+                                                 ground_wrench,
+                                                 sole_load_below_sensor)
+
+    built, ctx = result.built, result.context
+    d = built.diagram
+    if _find(d, "step_behavior") is None:
+        from thor_drake.errors import ThorInputError
+
+        raise ThorInputError("walking figures need a scenario with "
+                             "controller.behavior: !Walk")
+    wl = _find(d, "log_wbc").FindLog(ctx)
+    t, W = wl.sample_times(), wl.data()
+    ecmp = _find(d, "log_ecmp_reference").FindLog(ctx).data()
+    sup = _find(d, "log_support").FindLog(ctx).data()
+    F = _find(d, "log_wbc_forces").FindLog(ctx).data()
+    plant = built.info.plant
+    robot = built.info.robot_instance
+    xs = built.loggers["state"].FindLog(ctx)
+    ts, X = xs.sample_times(), xs.data()
+    pc = plant.CreateDefaultContext()
+    soles = [plant.GetBodyByName(cv.SOLE_BODIES[f], robot) for f in cv.FEET]
+    load = sole_load_below_sensor(plant, robot)
+    logs = [built.loggers[f"wrench_{f}"].FindLog(ctx) for f in cv.FEET]
+    dcm_true = np.full((3, len(ts)), np.nan)
+    cop_meas = np.full((2, len(ts)), np.nan)
+    fz_meas = np.zeros(len(ts))
+    for i in range(len(ts)):
+        plant.SetPositionsAndVelocities(pc, X[:, i])
+        j = min(max(np.searchsorted(t, ts[i], side="right") - 1, 0),
+                len(t) - 1)
+        om = W[14, j] if W[14, j] > 0 else np.sqrt(9.81 / 0.8)
+        dcm_true[:, i] = (
+            plant.CalcCenterOfMassPositionInWorld(pc, [robot])
+            + plant.CalcCenterOfMassTranslationalVelocityInWorld(
+                pc, [robot]) / om)
+        num, fz = np.zeros(2), 0.0
+        for k in range(2):
+            w = ground_wrench(logs[k].data()[:, i], *load[k])
+            if k == 0:
+                fz_meas[i] = w[5]
+            if w[5] > LOADED_FOOT_N:
+                X_WS = plant.EvalBodyPoseInWorld(pc, soles[k])
+                num += w[5] * X_WS.multiply(_cop_point(w))[0:2]
+                fz += w[5]
+        if fz > 0:
+            cop_meas[:, i] = num / fz
+    return {"t": t, "dcm_ref": W[0:3], "dcm_est": W[3:6], "vrp": W[6:9],
+            "cop_opt": W[9:11], "ecmp": ecmp, "support": sup,
+            "fz_left_opt": F[0:12].reshape(4, 3, -1)[:, 2].sum(0),
+            "t_state": ts, "dcm_true": dcm_true, "cop_measured": cop_meas,
+            "fz_left_measured": fz_meas}
+
+
+def _shade_single_support(ax, s):
+    """Shades the single-support intervals (one foot's weight 0)."""
+    single = np.min(s["support"], axis=0) <= 0.0
+    t = s["t"]
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], single.astype(int),
+                                                   [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        ax.axvspan(t[a], t[min(b, len(t) - 1)], color="0.9", lw=0)
+
+
+def plot_walk(series: dict, out_dir) -> list:
+    """Writes fig3_9_dcm.png, fig3_10_left_foot_force.png and
+    fig3_11_cop.png into ``out_dir``; returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from thor_drake.io import make_output_dir, save_figure_atomic
+
+    out_dir = make_output_dir(out_dir)
+    s = series
+    paths = []
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for a, ax in enumerate(axes):
+        _shade_single_support(ax, s)
+        ax.plot(s["t"], s["dcm_ref"][a], "k--", label="DCM reference")
+        ax.plot(s["t"], s["dcm_est"][a], label="DCM estimated")
+        ax.plot(s["t_state"], s["dcm_true"][a], lw=0.8, label="DCM true")
+        ax.plot(s["t"], s["vrp"][a], lw=0.8, label="VRP command")
+        ax.set_ylabel(f"{'xy'[a]} (m)")
+    axes[0].legend(loc="upper left", fontsize=8)
+    axes[0].set_title("Fig. 3.9: DCM tracking while walking (grey: single "
+                      "support)")
+    axes[1].set_xlabel("t (s)")
+    fig.tight_layout()
+    paths.append(out_dir / "fig3_9_dcm.png")
+    save_figure_atomic(fig, paths[-1], dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    _shade_single_support(ax, s)
+    ax.plot(s["t"], s["fz_left_opt"], label="optimized (QP)")
+    ax.plot(s["t_state"], s["fz_left_measured"], lw=0.8,
+            label="measured (F/T)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("left foot f_z (N)")
+    ax.set_title("Fig. 3.10: left foot normal force")
+    ax.legend(fontsize=8)
+    # The landing at t ~ 0 spikes far above the walk: scale to the walk.
+    late = s["t_state"] > 0.5
+    if late.any():
+        ax.set_ylim(-50.0, 1.3 * max(np.max(s["fz_left_measured"][late]),
+                                     np.max(s["fz_left_opt"])) + 50.0)
+    fig.tight_layout()
+    paths.append(out_dir / "fig3_10_left_foot_force.png")
+    save_figure_atomic(fig, paths[-1], dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for a, ax in enumerate(axes):
+        _shade_single_support(ax, s)
+        ax.plot(s["t"], s["ecmp"][a], "k--", label="CoP reference (eCMP)")
+        ax.plot(s["t"], s["cop_opt"][a], label="optimized CoP")
+        ax.plot(s["t_state"], s["cop_measured"][a], lw=0.8,
+                label="measured CoP (F/T)")
+        ax.set_ylabel(f"{'xy'[a]} (m)")
+    axes[0].legend(loc="upper left", fontsize=8)
+    axes[0].set_title("Fig. 3.11: CoP while walking")
+    axes[1].set_xlabel("t (s)")
+    fig.tight_layout()
+    paths.append(out_dir / "fig3_11_cop.png")
+    save_figure_atomic(fig, paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
