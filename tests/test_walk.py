@@ -176,3 +176,19 @@ def test_walking_figures_example(tmp_path):
     t = series["t"]
     opt = series["fz_left_opt"][t > t[-1] - 0.5].mean() / weight
     assert abs(opt - share) < 0.05
+
+
+def test_last_flight_end_ignores_chatter():
+    """The true-contact reference of the touchdown latency: the end of the
+    last flight of 50 ms or more, not a 10 ms gap of a chattering
+    landing."""
+    import numpy as np
+
+    from thor_drake.control.walk_metrics import last_flight_end
+
+    t = np.arange(0.0, 1.0, 0.001)
+    air = (t > 0.1) & (t < 0.6)
+    assert last_flight_end(t, air) == pytest.approx(0.599)
+    chatter = air | ((t > 0.65) & (t < 0.66))
+    assert last_flight_end(t, chatter) == pytest.approx(0.599)
+    assert last_flight_end(t, np.zeros_like(t, bool)) == float("inf")

@@ -22,13 +22,12 @@ foot_force_error_rms_n      N     optimized (QP) against measured (F/T)
                                   loaded foot, RMS after the walk starts
                                   (Fig. 3.10)
 touchdown_latency_ms_max,   ms    from the first true contact force above
-touchdown_latency_ms_mean         5 N after the sole's last airborne
-                                  sample (below 0.5 N) before the detected
-                                  touchdown (contact results, 1 kHz) to
-                                  that detection
+touchdown_latency_ms_mean         5 N after the end of the sole's last
+                                  flight (50 ms or more below 0.5 N)
+                                  before the detected touchdown (contact
+                                  results, 1 kHz) to that detection
 touchdowns_before_contact   --    detections with no true contact force
-                                  above 0.5 N since the last airborne
-                                  sample (a latency is negative when the
+                                  above 0.5 N since that flight (a latency is negative when the
                                   detection came between 0.5 and 5 N)
 early_touchdowns,           --    touchdowns more than
 late_touchdowns                   ``touchdown_on_time_s`` before/after the
@@ -58,6 +57,8 @@ COP_MIN_LOAD_N = 100.0
 TRUE_CONTACT_N = 5.0
 #: True contact force below which a lifted sole counts as in the air (N).
 AIRBORNE_N = 0.5
+#: A flight: the sole in the air for at least this long (s).
+FLIGHT_S = 0.05
 
 
 def _find(diagram, name):
@@ -97,6 +98,18 @@ def _cop_point(w):
 
     xy = cop_in_sole(w, SOLE_DEPTH)
     return np.array([xy[0], xy[1], -SOLE_DEPTH])
+
+
+def last_flight_end(t, airborne) -> float:
+    """End time of the last run of ``airborne`` samples that lasts at least
+    :data:`FLIGHT_S`; inf if there is none."""
+    a = np.concatenate([[False], np.asarray(airborne, bool), [False]])
+    edges = np.flatnonzero(np.diff(a.astype(int)))
+    starts, ends = edges[::2], edges[1::2] - 1
+    for s, e in zip(starts[::-1], ends[::-1]):
+        if t[e] - t[s] >= FLIGHT_S:
+            return float(t[e])
+    return np.inf
 
 
 def walk_metrics(built, root_context) -> dict:
@@ -140,14 +153,15 @@ def walk_metrics(built, root_context) -> dict:
             k = cv.FEET.index(e["foot"])
             if e.get("touchdown_s") is None:
                 continue
-            # The contact that was detected: the sole's last true airborne
-            # sample between lift-off and the detection, then its first
-            # true contact above TRUE_CONTACT_N after that.  (An earlier
-            # scuff of the swing foot is a contact of its own.)
+            # The contact that was detected: the end of the sole's last
+            # true flight (at least FLIGHT_S in the air) between lift-off
+            # and the detection, then its first true contact above
+            # TRUE_CONTACT_N after that.  (An earlier scuff of the swing
+            # foot is a contact of its own; a landing that chatters on and
+            # off the ground is one contact.)
             f = F[4 + k]
             swing = (tf >= e["lift_off_s"]) & (tf <= e["touchdown_s"])
-            air = np.flatnonzero(swing & (f <= AIRBORNE_N))
-            t_air = tf[air[-1]] if air.size else np.inf
+            t_air = last_flight_end(tf, swing & (f <= AIRBORNE_N))
             win = (tf > t_air) & (tf <= e["touchdown_s"] + 0.5)
             hit = np.flatnonzero(win & (f > TRUE_CONTACT_N))
             # Detected before any true contact: no true force above
