@@ -362,29 +362,39 @@ def _qp_metrics(r: RunLogs, log_status, wbc) -> dict:
     }
 
 
+def true_dcm(plant, robot, state, t, t_log, omega_log, *,
+             fallback_omega=None):
+    """The true DCM x + xdot / omega (3, N) of the state samples ``state``
+    at times ``t``, with omega the controller's (``omega_log`` at
+    ``t_log``, held: the last value at or before each sample).  Samples
+    before the log or with omega <= 0 get ``fallback_omega``, or NaN
+    without one."""
+    ctx = plant.CreateDefaultContext()
+    out = np.full((3, len(t)), np.nan)
+    for i in range(len(t)):
+        j = np.searchsorted(t_log, t[i], side="right") - 1
+        omega = omega_log[j] if j >= 0 else 0.0
+        if not omega > 0:
+            if fallback_omega is None:
+                continue
+            omega = fallback_omega
+        plant.SetPositionsAndVelocities(ctx, state[:, i])
+        out[:, i] = (plant.CalcCenterOfMassPositionInWorld(ctx, [robot])
+                     + plant.CalcCenterOfMassTranslationalVelocityInWorld(
+                         ctx, [robot]) / omega)
+    return out
+
+
 def _dcm_errors(r: RunLogs, wlog):
     """(times, |e|, |e_xy|) of the DCM error against the true state."""
-    plant = r.plant
-    robot = r.built.info.robot_instance
-    ctx = plant.CreateDefaultContext()
     tw, W = wlog.sample_times(), wlog.data()
-    err, err_t, err_xy = [], [], []
-    for i in range(r.state.shape[1]):
-        if not tw.size or r.t[i] < tw[0]:
-            continue
-        j = np.searchsorted(tw, r.t[i], side="right") - 1
-        omega = W[14, j]
-        if not omega > 0:
-            continue
-        plant.SetPositionsAndVelocities(ctx, r.state[:, i])
-        com = plant.CalcCenterOfMassPositionInWorld(ctx, [robot])
-        comd = plant.CalcCenterOfMassTranslationalVelocityInWorld(ctx,
-                                                                  [robot])
-        e = com + comd / omega - W[0:3, j]
-        err.append(np.linalg.norm(e))
-        err_xy.append(np.linalg.norm(e[0:2]))
-        err_t.append(r.t[i])
-    return map(np.asarray, (err_t, err, err_xy))
+    xi = true_dcm(r.plant, r.built.info.robot_instance, r.state, r.t, tw,
+                  W[14])
+    ok = np.isfinite(xi[0])
+    j = np.searchsorted(tw, r.t[ok], side="right") - 1
+    e = xi[:, ok] - W[0:3, j]
+    return (r.t[ok], np.linalg.norm(e, axis=0),
+            np.linalg.norm(e[0:2], axis=0))
 
 
 def _cop_margin(r: RunLogs):
@@ -470,7 +480,7 @@ def walk_metrics(r: RunLogs) -> dict:
     :func:`thor_drake.control.walk_metrics.walk_metrics`."""
     from thor_drake.control.walk_metrics import walk_metrics as _walk
 
-    return _walk(r.built, r.context)
+    return _walk(r)
 
 
 def bus_metrics(r: RunLogs) -> dict:

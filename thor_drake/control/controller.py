@@ -95,7 +95,7 @@ def add_whole_body_controller(builder, station, info, scenario):
     if isinstance(cfg.behavior, Walk):
         plan = load_walk_plan(cfg.behavior)
         beh = builder.AddSystem(StepBehavior(
-            config=cfg.behavior, plan=plan, controller_model=ControllerModel(),
+            config=cfg.behavior, plan=plan, controller_model=cm,
             q_reference=q_nom, period=period, start_xy=s.initial.xy_m,
             start_yaw=s.initial.yaw_rad, ground_height=ground))
         beh.set_name("step_behavior")

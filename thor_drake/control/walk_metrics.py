@@ -27,8 +27,9 @@ touchdown_latency_ms_mean         5 N after the end of the sole's last
                                   before the detected touchdown (contact
                                   results, 1 kHz) to that detection
 touchdowns_before_contact   --    detections with no true contact force
-                                  above 0.5 N since that flight (a latency is negative when the
-                                  detection came between 0.5 and 5 N)
+                                  above 0.5 N since that flight (a
+                                  latency is negative when the detection
+                                  came between 0.5 and 5 N)
 early_touchdowns,           --    touchdowns more than
 late_touchdowns                   ``touchdown_on_time_s`` before/after the
                                   planned time (a late one past the limit
@@ -46,7 +47,6 @@ steps                       --    per step: planned and actual touchdown
 import numpy as np
 
 from thor_drake import conventions as cv
-from thor_drake.control.swing import cop_in_sole
 
 GRAVITY = 9.81
 #: A foot counts in the CoP and force figures when it carries more (N).
@@ -91,13 +91,29 @@ def ground_wrench(wrench, mass, com):
     return w
 
 
-def _cop_point(w):
-    """The CoP of a ground wrench ([torque; force] at the sensor) on the
-    sole bottom, in the sole body frame."""
+def measured_cop(wrenches, X_soles, load):
+    """(CoP xy or None, total normal force, ground wrenches) of the feet
+    from their sensor wrenches (the sole's weight below the sensor added
+    back, :func:`ground_wrench`): the CoP of the feet that carry more than
+    :data:`LOADED_FOOT_N`, in world xy, on the sole bottoms.
+
+    Args:
+        wrenches: the two sensor wrenches [torque; force] (left, right).
+        X_soles: the two sole bodies' world poses (RigidTransform).
+        load: :func:`sole_load_below_sensor` of the plant.
+    """
+    from thor_drake.metrics import foot_cop
     from thor_drake.model import SOLE_DEPTH
 
-    xy = cop_in_sole(w, SOLE_DEPTH)
-    return np.array([xy[0], xy[1], -SOLE_DEPTH])
+    num, fz = np.zeros(2), 0.0
+    ground = []
+    for k in range(2):
+        w = ground_wrench(wrenches[k], *load[k])
+        ground.append(w)
+        if w[5] > LOADED_FOOT_N:
+            num += w[5] * X_soles[k].multiply(foot_cop(w, SOLE_DEPTH))[0:2]
+            fz += w[5]
+    return (num / fz if fz > 0 else None), fz, ground
 
 
 def last_flight_end(t, airborne) -> float:
@@ -112,30 +128,23 @@ def last_flight_end(t, airborne) -> float:
     return np.inf
 
 
-def walk_metrics(built, root_context) -> dict:
-    """The walk metrics (module docstring); {} without a step behaviour."""
+def walk_metrics(r) -> dict:
+    """The walk metrics (module docstring) of a run's
+    :class:`thor_drake.metrics.RunLogs`; {} without a step behaviour."""
+    built, root_context = r.built, r.context
     d = built.diagram
     beh = _find(d, "step_behavior")
     if beh is None:
         return {}
     st = beh.walk_state(root_context)
     plan = beh.plan
-    plant = built.info.plant
-    robot = built.info.robot_instance
     out = {"steps_planned": len(plan.steps)}
     steps = [dict(e) for e in st.log]
     out["steps_completed"] = sum(1 for e in steps
                                  if e.get("touchdown_s") is not None)
-    xs = built.loggers["state"].FindLog(root_context)
-    X = xs.data()
-    ctx = plant.CreateDefaultContext()
-    pelvis = plant.GetBodyByName(cv.PELVIS_BODY, robot)
-
-    def pelvis_xy(i):
-        plant.SetPositionsAndVelocities(ctx, X[:, i])
-        return plant.EvalBodyPoseInWorld(ctx, pelvis).translation()
-
-    p_start, p_end = pelvis_xy(0), pelvis_xy(X.shape[1] - 1)
+    poses = r.body_poses()
+    p_start = poses[0][cv.PELVIS_BODY].translation()
+    p_end = poses[-1][cv.PELVIS_BODY].translation()
     out["distance_m"] = float(np.linalg.norm(p_end[0:2] - p_start[0:2]))
     fl, fr = plan.final_feet()
     mid = 0.5 * (fl[0:2] + fr[0:2])
@@ -200,58 +209,51 @@ def walk_metrics(built, root_context) -> dict:
         lim = built.info.joint_map.effort[:, None]
         out["torque_saturation_ticks"] = int(np.sum(np.any(
             np.abs(tau) >= 0.999 * lim, axis=0)))
-    out.update(_cop_and_force_errors(built, root_context, t_walk))
+    out.update(_cop_and_force_errors(r, t_walk))
     out["steps"] = steps
     return out
 
 
-def _cop_and_force_errors(built, root_context, t_walk):
+def _cop_and_force_errors(r, t_walk):
+    built, root_context = r.built, r.context
     d = built.diagram
-    plant = built.info.plant
-    robot = built.info.robot_instance
     ecmp_log = _find(d, "log_ecmp_reference")
     f_log = _find(d, "log_wbc_forces")
     if ecmp_log is None:
         return {}
     le = ecmp_log.FindLog(root_context)
     te, E = le.sample_times(), le.data()
-    soles = [plant.GetBodyByName(cv.SOLE_BODIES[f], robot) for f in cv.FEET]
-    load = sole_load_below_sensor(plant, robot)
-    xs = built.loggers["state"].FindLog(root_context)
-    ts, X = xs.sample_times(), xs.data()
+    load = sole_load_below_sensor(built.info.plant,
+                                  built.info.robot_instance)
+    names = [cv.SOLE_BODIES[f] for f in cv.FEET]
     wl = built.loggers["wrench_left"].FindLog(root_context)
     wr = built.loggers["wrench_right"].FindLog(root_context)
     tw = wl.sample_times()
     W = (wl.data(), wr.data())
-    ctx = plant.CreateDefaultContext()
     if f_log is not None:
         lf = f_log.FindLog(root_context)
         tq, Fq = lf.sample_times(), lf.data()
     cop_err, f_err = [], []
-    for i in range(len(ts)):
-        t = ts[i]
+    for i, poses in enumerate(r.body_poses()):
+        t = r.t[i]
         if t < t_walk:
             continue
-        plant.SetPositionsAndVelocities(ctx, X[:, i])
         j = min(np.searchsorted(tw, t), len(tw) - 1)
-        num, fz_tot = np.zeros(2), 0.0
-        for k in range(2):
-            w = ground_wrench(W[k][:, j], *load[k])
-            X_WS = plant.EvalBodyPoseInWorld(ctx, soles[k])
-            if w[5] > LOADED_FOOT_N:
-                p = X_WS.multiply(_cop_point(w))
-                num += w[5] * p[0:2]
-                fz_tot += w[5]
-            if f_log is not None and w[5] > LOADED_FOOT_N:
-                q = min(max(np.searchsorted(tq, t, side="right") - 1, 0),
-                        len(tq) - 1)
-                f_opt = Fq[12 * k:12 * k + 12, q].reshape(4, 3).sum(0)
-                f_meas = X_WS.rotation().multiply(w[3:6])
-                f_err.append(np.linalg.norm(f_opt - f_meas))
+        X_soles = [poses[n] for n in names]
+        cop, fz_tot, ground = measured_cop((W[0][:, j], W[1][:, j]),
+                                           X_soles, load)
+        if f_log is not None:
+            q = min(max(np.searchsorted(tq, t, side="right") - 1, 0),
+                    len(tq) - 1)
+            for k in range(2):
+                if ground[k][5] > LOADED_FOOT_N:
+                    f_opt = Fq[12 * k:12 * k + 12, q].reshape(4, 3).sum(0)
+                    f_meas = X_soles[k].rotation().multiply(ground[k][3:6])
+                    f_err.append(np.linalg.norm(f_opt - f_meas))
         if fz_tot > COP_MIN_LOAD_N:
             m = min(max(np.searchsorted(te, t, side="right") - 1, 0),
                     len(te) - 1)
-            cop_err.append(np.linalg.norm(num / fz_tot - E[0:2, m]))
+            cop_err.append(np.linalg.norm(cop - E[0:2, m]))
     out = {}
     if cop_err:
         c = np.asarray(cop_err)

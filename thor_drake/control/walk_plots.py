@@ -24,9 +24,9 @@ def _find(diagram, name):
 
 def walk_series(result) -> dict:
     """The time series of a walk (arrays, world frame, metres and N)."""
-    from thor_drake.control.walk_metrics import (LOADED_FOOT_N, _cop_point,
-                                                 ground_wrench,
+    from thor_drake.control.walk_metrics import (measured_cop,
                                                  sole_load_below_sensor)
+    from thor_drake.metrics import true_dcm
 
     built, ctx = result.built, result.context
     d = built.diagram
@@ -44,33 +44,23 @@ def walk_series(result) -> dict:
     robot = built.info.robot_instance
     xs = built.loggers["state"].FindLog(ctx)
     ts, X = xs.sample_times(), xs.data()
+    dcm_true = true_dcm(plant, robot, X, ts, t, W[14],
+                        fallback_omega=np.sqrt(9.81 / 0.8))
     pc = plant.CreateDefaultContext()
     soles = [plant.GetBodyByName(cv.SOLE_BODIES[f], robot) for f in cv.FEET]
     load = sole_load_below_sensor(plant, robot)
-    logs = [built.loggers[f"wrench_{f}"].FindLog(ctx) for f in cv.FEET]
-    dcm_true = np.full((3, len(ts)), np.nan)
+    logs = [built.loggers[f"wrench_{f}"].FindLog(ctx).data()
+            for f in cv.FEET]
     cop_meas = np.full((2, len(ts)), np.nan)
     fz_meas = np.zeros(len(ts))
     for i in range(len(ts)):
         plant.SetPositionsAndVelocities(pc, X[:, i])
-        j = min(max(np.searchsorted(t, ts[i], side="right") - 1, 0),
-                len(t) - 1)
-        om = W[14, j] if W[14, j] > 0 else np.sqrt(9.81 / 0.8)
-        dcm_true[:, i] = (
-            plant.CalcCenterOfMassPositionInWorld(pc, [robot])
-            + plant.CalcCenterOfMassTranslationalVelocityInWorld(
-                pc, [robot]) / om)
-        num, fz = np.zeros(2), 0.0
-        for k in range(2):
-            w = ground_wrench(logs[k].data()[:, i], *load[k])
-            if k == 0:
-                fz_meas[i] = w[5]
-            if w[5] > LOADED_FOOT_N:
-                X_WS = plant.EvalBodyPoseInWorld(pc, soles[k])
-                num += w[5] * X_WS.multiply(_cop_point(w))[0:2]
-                fz += w[5]
-        if fz > 0:
-            cop_meas[:, i] = num / fz
+        X_soles = [plant.EvalBodyPoseInWorld(pc, b) for b in soles]
+        cop, _, ground = measured_cop((logs[0][:, i], logs[1][:, i]),
+                                      X_soles, load)
+        fz_meas[i] = ground[0][5]
+        if cop is not None:
+            cop_meas[:, i] = cop
     return {"t": t, "dcm_ref": W[0:3], "dcm_est": W[3:6], "vrp": W[6:9],
             "cop_opt": W[9:11], "ecmp": ecmp, "support": sup,
             "fz_left_opt": F[0:12].reshape(4, 3, -1)[:, 2].sum(0),
