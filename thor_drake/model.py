@@ -250,6 +250,56 @@ def set_foot_contact_material(plant, scene_graph, model_instance,
                                    RoleAssign.kReplace)
 
 
+def set_sole_contact(plant, scene_graph, model_instance, contact_model,
+                     foot, sole=None) -> dict:
+    """Gives both soles their contact geometry for ``contact_model``.
+
+    ``"point"``: the four corner spheres of the model carry ``foot``'s
+    point-contact material.  ``"hydroelastic_with_fallback"``: the spheres
+    lose their proximity role and each sole gets a compliant-hydroelastic
+    pad, ``sole`` (a ``SoleContact``), the size of the sole with its bottom
+    face on ``*_sole_frame``.
+
+    Args:
+        foot: a ``thor_drake.world.terrain.FootMaterial`` (friction, and the
+            spheres' point material).
+        sole: the pad, a ``SoleContact`` (default one if None).
+
+    Returns:
+        {foot name: [GeometryId of the sole's contact geometry]}.
+    """
+    import dataclasses
+
+    from pydrake.geometry import Box, Role
+    from pydrake.math import RigidTransform
+
+    from thor_drake.world import terrain
+
+    if not terrain.is_hydroelastic(contact_model):
+        set_foot_contact_material(plant, scene_graph, model_instance,
+                                  dataclasses.asdict(foot))
+        return {f: list(plant.GetCollisionGeometriesForBody(
+            plant.GetBodyByName(cv.SOLE_BODIES[f], model_instance)))
+            for f in cv.FEET}
+    sole = sole if sole is not None else terrain.SoleContact()
+    terrain.validate_sole_contact(sole)
+    source = plant.get_source_id()
+    lx = SOLE_CORNERS[0].max() - SOLE_CORNERS[0].min()
+    ly = SOLE_CORNERS[1].max() - SOLE_CORNERS[1].min()
+    X_BP = RigidTransform([SOLE_CENTER_XY[0], SOLE_CENTER_XY[1],
+                           -SOLE_DEPTH + 0.5 * sole.thickness])
+    out = {}
+    for f in cv.FEET:
+        body = plant.GetBodyByName(cv.SOLE_BODIES[f], model_instance)
+        for gid in plant.GetCollisionGeometriesForBody(body):
+            scene_graph.RemoveRole(source, gid, Role.kProximity)
+        gid = plant.RegisterCollisionGeometry(
+            body, X_BP, Box(lx, ly, sole.thickness), f"{f}_sole_pad",
+            terrain.make_sole_properties(sole, foot))
+        out[f] = [gid]
+    return out
+
+
 @functools.lru_cache(maxsize=None)
 def joint_limits(names=cv.LEG_JOINTS):
     """(lower, upper) position limits (rad) of ``names`` from the model."""

@@ -20,7 +20,9 @@ from typing import Optional, Union
 from thor_drake.actuation.sea_chain import SeaActuation
 from thor_drake.errors import ThorInputError
 from thor_drake.schema import check_seed, load_typed, read_text, short
-from thor_drake.world.terrain import Cement, TerrainConfig, validate_terrain
+from thor_drake.world.terrain import (CONTACT_MODELS, Cement, SoleContact,
+                                      TerrainConfig, validate_sole_contact,
+                                      validate_terrain)
 
 
 @dc.dataclass
@@ -31,17 +33,25 @@ class PlantSettings:
         time_step: plant step (s); discrete SAP.  1 ms (1/1024 would be
             exact in binary, but 1 ms keeps the 500 Hz bus a whole multiple).
             At least 0.1 ms (``MIN_PLANT_TIME_STEP_S``).
-        contact_model: "point" (fast; the feet have corner spheres) or
-            "hydroelastic_with_fallback" (hydroelastic where both
-            geometries have a hydroelastic representation; the foot spheres
-            have none, so they touch by point contact).  Drake's strict
-            "hydroelastic" is not accepted: it fails at the first foot
-            contact.
+        contact_model: "point" (each sole touches through four corner
+            spheres, 1 cm radius, and nothing in between; fastest) or
+            "hydroelastic_with_fallback" (each sole is a compliant
+            pressure patch, ``sole``, against rigid- or compliant-
+            hydroelastic terrain, so a sole on an edge or a stone touches
+            where it really overlaps; the robot's other collision spheres
+            keep point contact).  Drake's strict "hydroelastic" is not
+            accepted: those other spheres have no hydroelastic shape.
         discrete_contact_approximation: "sap", "lagged" or "similar".
+            SAP (default) uses the materials' ``relaxation_time`` and no
+            Hunt-Crossley dissipation; it is the fastest here and rests
+            without rattling with either contact model (docs/terrain.md).
+        sole: the sole pad's hydroelastic material (used with
+            "hydroelastic_with_fallback" only).
     """
     time_step: float = 0.001
     contact_model: str = "point"
     discrete_contact_approximation: str = "sap"
+    sole: SoleContact = dc.field(default_factory=SoleContact)
 
 
 @dc.dataclass
@@ -355,10 +365,6 @@ MAX_CROUCH_RAD = 0.95
 #: with straight legs (0.78 m in the nominal crouch), so a threshold at or
 #: above it reports every run as a fall.
 MAX_FALL_PELVIS_HEIGHT_M = 0.88
-#: The contact models THOR's feet support.  Drake's strict "hydroelastic"
-#: fails at the first touch: the foot spheres have no hydroelastic
-#: representation.
-CONTACT_MODELS = ("point", "hydroelastic_with_fallback")
 DISCRETE_CONTACT_APPROXIMATIONS = ("sap", "lagged", "similar")
 
 
@@ -447,6 +453,7 @@ def validate(s: Scenario) -> Scenario:
             f"plant.time_step must be >= {MIN_PLANT_TIME_STEP_S:g} s, got "
             f"{short(s.plant.time_step)}")
     _one_of("plant.contact_model", s.plant.contact_model, CONTACT_MODELS)
+    validate_sole_contact(s.plant.sole, "plant.sole")
     _one_of("plant.discrete_contact_approximation",
             s.plant.discrete_contact_approximation,
             DISCRETE_CONTACT_APPROXIMATIONS)

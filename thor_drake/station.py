@@ -602,10 +602,12 @@ def make_station(scenario):
                     for j in cv.UPPER_BODY_JOINTS}
     robot = model.add_thor(plant, "sim", pd_gains=pd_gains)
     foot = FootMaterial()
-    model.set_foot_contact_material(plant, scene_graph, robot,
-                                    dataclasses.asdict(foot))
+    model.set_sole_contact(plant, scene_graph, robot,
+                           scenario.plant.contact_model, foot,
+                           scenario.plant.sole)
     terrain = add_terrain(plant, scene_graph, scenario.terrain,
-                          random_seed=scenario.random_seed, foot=foot)
+                          random_seed=scenario.random_seed, foot=foot,
+                          contact_model=scenario.plant.contact_model)
     model.filter_self_collisions(plant, scene_graph, robot)
     plant.Finalize()
     jm = model.JointMap.make(plant, model_instance=robot)

@@ -371,6 +371,91 @@ class FootMaterial:
     hunt_crossley_dissipation: float = 0.0
 
 
+#: The contact models the robot's soles support: four corner spheres with
+#: point contact, or a compliant-hydroelastic pad (:class:`SoleContact`)
+#: against rigid- or compliant-hydroelastic terrain.
+CONTACT_MODELS = ("point", "hydroelastic_with_fallback")
+
+
+def is_hydroelastic(contact_model: str) -> bool:
+    """True if ``contact_model`` gives the soles a hydroelastic patch."""
+    return contact_model == "hydroelastic_with_fallback"
+
+
+@dataclass
+class SoleContact:
+    """The compliant-hydroelastic sole pad (``hydroelastic_with_fallback``).
+
+    A box the size of the sole (0.25 x 0.14 m) whose bottom face is the sole
+    bottom, replacing the four corner spheres: the contact is a pressure
+    patch over the whole sole, so a sole on an edge or a stone touches where
+    it really overlaps.  Drake's compliant box has a pressure that grows
+    linearly from 0 at its surface to ``hydroelastic_modulus`` at its medial
+    surface, ``thickness / 2`` deep, so the pad's stiffness per unit area is
+    ``2 E / thickness``.
+
+    Args:
+        hydroelastic_modulus: E [Pa], 2e6.  An elastic rubber layer of
+            Young's modulus E_y and thickness h has p = E_y d / h; matching
+            p = E d / (h / 2) gives E = E_y / 2, and E_y = 4 MPa is a
+            shore-60A shoe rubber.  Under THOR (588 N on 0.07 m^2) the pad
+            compresses 42 um in double support, 84 um in single support;
+            its tilt stiffness per sole, (2 E / h) b L^3 / 12 = 3.6e4
+            N m/rad, moves the CoP across the sole with under 2 mrad of
+            tilt.
+        thickness: h [m], 0.02: a shoe sole; with E it sets the stiffness.
+        hunt_crossley_dissipation: d [s/m], 3 ("lagged" and "similar"
+            only): impacts at 0.075 m/s, the touchdown speed, lose about
+            a fifth of their energy rebound; at rest it adds no force.
+        relaxation_time: tau [s] ("sap" only), 0: the pair's tau is the
+            sum of the pad's and the terrain's, so the terrain's material
+            (2 ms on stiff grounds) sets it.
+        margin: [m] hydroelastic margin, 1e-4: the contact is found this
+            far before the surfaces touch, so a sole resting on the ground
+            does not flicker in and out of contact between steps.
+        resolution_hint: [m] mesh resolution hint, 0.05 (Drake's box mesh
+            follows the medial axis; the hint changes nothing measurable
+            for a box).
+    """
+
+    hydroelastic_modulus: float = 2.0e6
+    thickness: float = 0.02
+    hunt_crossley_dissipation: float = 3.0
+    relaxation_time: float = 0.0
+    margin: float = 1.0e-4
+    resolution_hint: float = 0.05
+
+
+def validate_sole_contact(sole: SoleContact, prefix="plant.sole") -> None:
+    """Raises ThorInputError naming the first bad field of ``sole``."""
+    for name in ("hydroelastic_modulus", "thickness", "resolution_hint"):
+        _positive(f"{prefix}.{name}", getattr(sole, name))
+    for name in ("hunt_crossley_dissipation", "relaxation_time", "margin"):
+        _nonneg(f"{prefix}.{name}", getattr(sole, name))
+    if sole.thickness > 0.035:
+        _fail(f"{prefix}.thickness", "must be <= 0.035 m (the sole block "
+              "below the F/T sensor)", sole.thickness)
+
+
+def make_sole_properties(sole: SoleContact, foot: FootMaterial):
+    """Fresh ProximityProperties of a compliant-hydroelastic sole pad."""
+    from pydrake.geometry import (AddCompliantHydroelasticProperties,
+                                  AddContactMaterial, ProximityProperties)
+    from pydrake.multibody.plant import CoulombFriction
+
+    props = ProximityProperties()
+    AddContactMaterial(
+        dissipation=sole.hunt_crossley_dissipation,
+        point_stiffness=foot.point_stiffness,
+        friction=CoulombFriction(foot.friction, foot.friction),
+        properties=props)
+    props.AddProperty("material", "relaxation_time", sole.relaxation_time)
+    AddCompliantHydroelasticProperties(sole.resolution_hint,
+                                       sole.hydroelastic_modulus, props)
+    props.AddProperty("hydroelastic", "margin", sole.margin)
+    return props
+
+
 @dataclass
 class GravelPiece:
     """One gravel stone: geometry name (``terrain_gravel_NNNN``), box size
@@ -402,6 +487,7 @@ class TerrainInfo:
         hinge_axis_W: Unit hinge axis in world, or None.
         hinge_point_W: A point on the hinge axis in world [m], or None.
         gravel_pieces: The stones (Gravel only).
+        contact_model: The contact model the terrain was built for.
     """
 
     kind: str
@@ -415,6 +501,7 @@ class TerrainInfo:
     hinge_axis_W: np.ndarray | None = None
     hinge_point_W: np.ndarray | None = None
     gravel_pieces: list[GravelPiece] = field(default_factory=list)
+    contact_model: str = "point"
 
 
 # --------------------------------------------------------------------------
@@ -764,7 +851,8 @@ def _gravel_layout(config: Gravel, random_seed: int) -> list[GravelPiece]:
 
 
 def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
-                foot: FootMaterial | None = None) -> TerrainInfo:
+                foot: FootMaterial | None = None,
+                contact_model: str = "point") -> TerrainInfo:
     """Registers ``config``'s terrain on ``plant`` (before Finalize).
 
     Args:
@@ -777,6 +865,11 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         foot: If given, the foot spheres' material; the terrain's material
             is then solved so that the pair has the configured values (see
             :func:`terrain_material`).
+        contact_model: The plant's contact model (:data:`CONTACT_MODELS`).
+            With ``"hydroelastic_with_fallback"`` the stiff geometry is
+            also rigid-hydroelastic, so a compliant sole pad
+            (:class:`SoleContact`) touches it with a pressure patch; its
+            point-contact material stays for every other contact.
 
     Returns:
         A :class:`TerrainInfo`.
@@ -793,12 +886,22 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
     if plant.is_finalized():
         raise RuntimeError("add_terrain must be called before Finalize()")
     kind = type(config).__name__
+    if contact_model not in CONTACT_MODELS:
+        raise ThorInputError(
+            f"contact_model must be one of {CONTACT_MODELS}, got "
+            f"{contact_model!r}")
     material = terrain_material(config, foot)
-    b = _Builder(plant, make_proximity_properties(material), kind)
+    props = make_proximity_properties(material)
+    if is_hydroelastic(contact_model):
+        from pydrake.geometry import AddRigidHydroelasticProperties
+
+        AddRigidHydroelasticProperties(props)
+    b = _Builder(plant, props, kind)
     info = TerrainInfo(kind=kind, model_instance=b.instance,
                        body_name=plant.world_body().name(),
                        nominal_height=0.0,
-                       height_at=_flat(0.0), material=material)
+                       height_at=_flat(0.0), material=material,
+                       contact_model=contact_model)
 
     if isinstance(config, (Cement, Grass)):
         b.ground(_COLORS[kind])
