@@ -5,6 +5,9 @@
 #   --set push.time_s=5 (add a push: block below).
 simulation_duration: 10.0
 terrain: !Cement {}
+# Each sole is a compliant pressure patch (docs/terrain.md).
+plant:
+  contact_model: hydroelastic_with_fallback
 initial:
   crouch_rad: 0.54
   drop_height_m: 0.005

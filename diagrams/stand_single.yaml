@@ -5,6 +5,9 @@
 # (20 N s).  Remove the push block for the unperturbed behaviour.
 simulation_duration: 8.0
 terrain: !Cement {}
+# Each sole is a compliant pressure patch (docs/terrain.md).
+plant:
+  contact_model: hydroelastic_with_fallback
 initial:
   crouch_rad: 0.54
   drop_height_m: 0.005

@@ -7,6 +7,9 @@
 # Walk another plan with --set controller.behavior.plan=OTHER.yaml.
 simulation_duration: 35.0
 terrain: !Cement {}
+# Each sole is a compliant pressure patch (docs/terrain.md).
+plant:
+  contact_model: hydroelastic_with_fallback
 initial:
   crouch_rad: 0.54
   drop_height_m: 0.005

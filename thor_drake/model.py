@@ -286,17 +286,25 @@ def set_sole_contact(plant, scene_graph, model_instance, contact_model,
     source = plant.get_source_id()
     lx = SOLE_CORNERS[0].max() - SOLE_CORNERS[0].min()
     ly = SOLE_CORNERS[1].max() - SOLE_CORNERS[1].min()
-    X_BP = RigidTransform([SOLE_CENTER_XY[0], SOLE_CENTER_XY[1],
-                           -SOLE_DEPTH + 0.5 * sole.thickness])
+    nx, ny = sole.pads_xy
+    ax, ay = lx / nx, ly / ny
+    x0 = SOLE_CORNERS[0].min()
+    y0 = SOLE_CORNERS[1].min()
+    z = -SOLE_DEPTH + 0.5 * sole.thickness
     out = {}
     for f in cv.FEET:
         body = plant.GetBodyByName(cv.SOLE_BODIES[f], model_instance)
         for gid in plant.GetCollisionGeometriesForBody(body):
             scene_graph.RemoveRole(source, gid, Role.kProximity)
-        gid = plant.RegisterCollisionGeometry(
-            body, X_BP, Box(lx, ly, sole.thickness), f"{f}_sole_pad",
-            terrain.make_sole_properties(sole, foot))
-        out[f] = [gid]
+        out[f] = []
+        for i in range(nx):
+            for j in range(ny):
+                X_BP = RigidTransform([x0 + (i + 0.5) * ax,
+                                       y0 + (j + 0.5) * ay, z])
+                out[f].append(plant.RegisterCollisionGeometry(
+                    body, X_BP, Box(ax, ay, sole.thickness),
+                    f"{f}_sole_pad_{i}_{j}",
+                    terrain.make_sole_properties(sole, foot)))
     return out
 
 

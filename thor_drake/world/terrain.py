@@ -386,27 +386,31 @@ def is_hydroelastic(contact_model: str) -> bool:
 class SoleContact:
     """The compliant-hydroelastic sole pad (``hydroelastic_with_fallback``).
 
-    A box the size of the sole (0.25 x 0.14 m) whose bottom face is the sole
-    bottom, replacing the four corner spheres: the contact is a pressure
-    patch over the whole sole, so a sole on an edge or a stone touches where
-    it really overlaps.  Drake's compliant box has a pressure that grows
-    linearly from 0 at its surface to ``hydroelastic_modulus`` at its medial
-    surface, ``thickness / 2`` deep, so the pad's stiffness per unit area is
-    ``2 E / thickness``.
+    A thin box the size of the sole (0.25 x 0.14 m) whose bottom face is
+    the sole bottom, replacing the four corner spheres: the contact is a
+    pressure patch over the whole sole, so a sole on an edge or a stone
+    touches where it really overlaps.  Drake's compliant box has a pressure
+    that grows linearly from 0 at its surface to ``hydroelastic_modulus``
+    at its medial surface, ``thickness / 2`` deep, so the pad's stiffness
+    per unit area is ``2 E / thickness``.
 
     Args:
-        hydroelastic_modulus: E [Pa], 2e6.  An elastic rubber layer of
-            Young's modulus E_y and thickness h has p = E_y d / h; matching
-            p = E d / (h / 2) gives E = E_y / 2, and E_y = 4 MPa is a
-            shore-60A shoe rubber.  Under THOR (588 N on 0.07 m^2) the pad
-            compresses 42 um in double support, 84 um in single support;
-            its tilt stiffness per sole, (2 E / h) b L^3 / 12 = 3.6e4
-            N m/rad, moves the CoP across the sole with under 2 mrad of
-            tilt.
-        thickness: h [m], 0.02: a shoe sole; with E it sets the stiffness.
+        hydroelastic_modulus: E [Pa], 2.5e6: with the 5 mm thickness a
+            stiffness of 1e9 Pa/m, that of a 5 mm rubber tread of Young's
+            modulus 5 MPa (p = E_y d / h) on THOR's rigid foot plate.  Under
+            THOR (588 N on 0.035 m^2 a sole) it compresses 8 um in double
+            support and 17 um in single support.  Measured at 294 N on
+            cement, it holds the CoP 11.9 cm fore-aft of the sole centre
+            (of 12.5 cm) and 6.1 cm sideways (of 7 cm) within 0.4 deg of
+            tilt, so the controller's contact points, 1 cm inside the
+            edges, stay reachable.  A softer pad (E = 2e6 with a 2 cm
+            thickness, 2e8 Pa/m) tipped at 11.6 and 6.5 cm and needed 1 deg
+            of tilt at 10 and 5.8 cm; with it the stance foot rolled
+            10-14 deg after a touchdown while walking.
+        thickness: h [m], 0.005: the tread.
         hunt_crossley_dissipation: d [s/m], 3 ("lagged" and "similar"
             only): impacts at 0.075 m/s, the touchdown speed, lose about
-            a fifth of their energy rebound; at rest it adds no force.
+            a fifth of their rebound energy; at rest it adds no force.
         relaxation_time: tau [s] ("sap" only), 0: the pair's tau is the
             sum of the pad's and the terrain's, so the terrain's material
             (2 ms on stiff grounds) sets it.
@@ -414,16 +418,26 @@ class SoleContact:
             far before the surfaces touch, so a sole resting on the ground
             does not flicker in and out of contact between steps.
         resolution_hint: [m] mesh resolution hint, 0.05 (Drake's box mesh
-            follows the medial axis; the hint changes nothing measurable
-            for a box).
+            follows the medial axis; the hint changes nothing for a box).
+        pads_xy: [nx, ny] the pad as a grid of boxes, [1, 1].  Drake
+            meshes a compliant box with four tetrahedra under its bottom
+            face and applies each contact polygon's force at its centroid.
+            Flat, the polygons' centroids sit a third of the way in from
+            the edges; as the CoP moves out the sole tilts slightly, the
+            patch shrinks and the polygons follow it, so one box reaches
+            the figures above.  A finer grid adds little and costs much
+            (``stand_double.yaml``'s real-time factor with the 2 cm pad:
+            [1, 1] 0.52, [2, 2] 0.30, [3, 2] 0.24, [5, 3] 0.12; point
+            contact 0.70).
     """
 
-    hydroelastic_modulus: float = 2.0e6
-    thickness: float = 0.02
+    hydroelastic_modulus: float = 2.5e6
+    thickness: float = 0.005
     hunt_crossley_dissipation: float = 3.0
     relaxation_time: float = 0.0
     margin: float = 1.0e-4
     resolution_hint: float = 0.05
+    pads_xy: list[int] = field(default_factory=lambda: [1, 1])
 
 
 def validate_sole_contact(sole: SoleContact, prefix="plant.sole") -> None:
@@ -432,6 +446,11 @@ def validate_sole_contact(sole: SoleContact, prefix="plant.sole") -> None:
         _positive(f"{prefix}.{name}", getattr(sole, name))
     for name in ("hunt_crossley_dissipation", "relaxation_time", "margin"):
         _nonneg(f"{prefix}.{name}", getattr(sole, name))
+    if (len(sole.pads_xy) != 2 or
+            not all(isinstance(n, int) and 1 <= n <= 20
+                    for n in sole.pads_xy)):
+        _fail(f"{prefix}.pads_xy", "must be two integers in [1, 20]",
+              sole.pads_xy)
     if sole.thickness > 0.035:
         _fail(f"{prefix}.thickness", "must be <= 0.035 m (the sole block "
               "below the F/T sensor)", sole.thickness)
