@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "thor_drake.actuation.sea_commands",
     "thor_drake.actuation.joint_commands",
     "thor_drake.control.commands",
+    "thor_drake.world.probe",
 ]
 
 EXIT_INPUT_ERROR = 2
