@@ -246,11 +246,6 @@ def _sole_template(contact_model, sole_fields):
     return M, geometry, below
 
 
-def _sole_corners_bottom():
-    """(3, 4) corners of the sole bottom in the sole frame."""
-    return model.SOLE_CORNERS.copy()
-
-
 def _bottom_grid():
     """(3, N) points of the sole bottom face in the sole frame."""
     c = model.SOLE_CORNERS
@@ -324,9 +319,25 @@ def _corner_speeds(x_log, plant, load):
                         1 - 2 * (xq * xq + yq * yq)], axis=1)
     omega = x_log[v0:v0 + 3].T
     vel = x_log[v0 + 3:v0 + 6].T
-    r = np.einsum("nij,jk->nik", R, _sole_corners_bottom())  # (N, 3, 4)
+    r = np.einsum("nij,jk->nik", R, model.SOLE_CORNERS)  # (N, 3, 4)
     v_c = vel[:, :, None] + np.cross(omega[:, :, None], r, axis=1)
     return np.linalg.norm(v_c, axis=1).max(axis=1)
+
+
+def _start_height(terrain, footprint):
+    """Unloaded terrain heights [m] under the footprint points (3, N):
+    ``height_at``, and the top corner of every gravel stone near them."""
+    for px, py in footprint[:2].T:
+        yield terrain.height_at(px, py)
+    lo, hi = footprint[:2].min(axis=1), footprint[:2].max(axis=1)
+    for piece in terrain.gravel_pieces:
+        half = 0.5 * np.asarray(piece.size)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1)
+                            for sy in (-1, 1) for sz in (-1, 1)]) * half
+        p_W = piece.X_WP.multiply(corners.T)
+        if np.all(p_W[:2].max(axis=1) >= lo) and \
+                np.all(p_W[:2].min(axis=1) <= hi):
+            yield float(p_W[2].max())
 
 
 def _settle_time(t, speed):
@@ -417,7 +428,8 @@ def probe_sole(scenario, x, y, yaw=0.0, load_n=300.0, *,
         duration_s: simulated time [s], in (0, MAX_DURATION_S].
         drop_height_m: the level sole starts with its bottom this far
             above the highest unloaded terrain point under its footprint
-            (``TerrainInfo.height_at`` on the penetration grid), at rest.
+            (``TerrainInfo.height_at`` on the penetration grid, and the
+            gravel stones there), at rest.
 
     Returns:
         A :class:`ProbeResult` of the final state.
@@ -445,7 +457,7 @@ def probe_sole(scenario, x, y, yaw=0.0, load_n=300.0, *,
                          0.0])
     footprint = (np.array([x, y, 0.0])[:, None]
                  + R_WS.matrix() @ (_bottom_grid() - center_S[:, None]))
-    top = max(terrain.height_at(px, py) for px, py in footprint[:2].T)
+    top = max(_start_height(terrain, footprint))
     p_WS = (np.array([x, y, top + drop_height_m + model.SOLE_DEPTH])
             - R_WS @ center_S)
     plant.SetFreeBodyPose(plant_ctx, load, RigidTransform(R_WS, p_WS))
