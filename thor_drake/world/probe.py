@@ -270,7 +270,8 @@ def _build(scenario, load_n):
 
     p = scenario.plant
     M_sole, geometry, below = _sole_template(
-        p.contact_model, dataclasses.astuple(p.sole))
+        p.contact_model, tuple(tuple(v) if isinstance(v, list) else v
+                               for v in dataclasses.astuple(p.sole)))
     b = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
         time_step=p.time_step, contact_model=p.contact_model,
