@@ -77,6 +77,154 @@ GROUND_BOX_SIZE = (20.0, 20.0, 1.0)
 
 
 # --------------------------------------------------------------------------
+# Features: composable with every terrain (``features: [!Plate {...}]``).
+# --------------------------------------------------------------------------
+
+@dataclass
+class Plate:
+    """A raised stiff plate lying on the ground (an obstacle off the plan).
+
+    A box whose footprint is ``size_xy`` about ``center_xy``, rotated by
+    ``yaw_deg``, with its top ``height`` above the base ground (on Slope:
+    above the deck, along its normal).  It is fixed, rigid-hydroelastic
+    with hydroelastic contact, and carries the terrain's point material.
+
+    Args:
+        center_xy: Footprint centre [m], world x, y.
+        size_xy: Footprint [m] along the plate's own x, y (0.4 x 0.3: a
+            0.25 x 0.14 m sole lands fully on it with room for a few cm of
+            placement error).
+        height: Top above the base ground [m] (0.03: the 3 cm unexpected
+            obstacle of a touchdown test; > 0).
+        yaw_deg: Rotation about world z [deg].
+    """
+
+    center_xy: list[float] = field(default_factory=lambda: [0.5, 0.0])
+    size_xy: list[float] = field(default_factory=lambda: [0.4, 0.3])
+    height: float = 0.03
+    yaw_deg: float = 0.0
+
+
+@dataclass
+class Pit:
+    """A rectangular hole in a flat ground, aligned with world x, y.
+
+    The ground is built as stiff boxes around the hole plus a pit floor
+    ``depth`` below the base ground.  Possible on Cement, Gravel,
+    CinderBlocks, Steps and (point contact only) Grass; Slope and
+    BalanceBoard raise ThorInputError.  Where pits overlap, the shallower
+    floor is the surface.
+
+    Args:
+        center_xy: Hole centre [m], world x, y.
+        size_xy: Hole size [m] along world x, y (0.4 x 0.3: a sole lands
+            fully inside it).  The hole must lie within the 20 x 20 m
+            ground.
+        depth: Floor below the base ground [m] (0.03: the 3 cm unexpected
+            step down of a touchdown test; > 0, <= 0.5).
+    """
+
+    center_xy: list[float] = field(default_factory=lambda: [0.5, 0.0])
+    size_xy: list[float] = field(default_factory=lambda: [0.4, 0.3])
+    depth: float = 0.03
+
+
+@dataclass
+class Debris:
+    """A few small boards or stones scattered on the path (Fig. 3.13).
+
+    ``count`` pieces lie flat, at seeded positions and yaws inside the
+    region ``center_xy`` +- ``size_xy`` / 2, not overlapping each other,
+    on the surface below them.  They are absent from any plan and from
+    ``height_at``.  Fixed pieces are stiff geometry on the world; free
+    pieces are bodies ``terrain_debris_NN`` of the ``terrain`` model
+    instance, with the contact of loose stones (:class:`LooseStones`).
+
+    Args:
+        center_xy: Region centre [m], world x, y.
+        size_xy: Region size [m] along world x, y (0.5 x 0.4: a step and
+            both feet).
+        count: Number of pieces [-] (3; >= 1).  Free pieces count towards
+            ``MAX_FREE_PIECES``.
+        shape: ``"board"`` (each piece ``board_size``) or ``"stone"``
+            (each edge uniform in [``stone_size_min``, ``stone_size_max``],
+            the smallest one vertical).
+        free: False: fixed to the world; True: free bodies that slide and
+            tip.
+        board_size: Board edges [m] (0.2 x 0.09 x 0.02: an offcut of a
+            2 x 4 in plank lying on its face).
+        stone_size_min: Smallest stone edge [m] (0.02).
+        stone_size_max: Largest stone edge [m] (0.05).
+        density: Free pieces' density [kg/m^3] (600: softwood; use about
+            2600 for stone).
+    """
+
+    center_xy: list[float] = field(default_factory=lambda: [0.5, 0.0])
+    size_xy: list[float] = field(default_factory=lambda: [0.5, 0.4])
+    count: int = 3
+    shape: str = "board"
+    free: bool = False
+    board_size: list[float] = field(
+        default_factory=lambda: [0.2, 0.09, 0.02])
+    stone_size_min: float = 0.02
+    stone_size_max: float = 0.05
+    density: float = 600.0
+
+
+@dataclass
+class LooseStones:
+    """Loose stones under the footholds of a walking path: gravel that
+    shifts underfoot (Sec. 3.7.2).
+
+    ``per_foothold`` stones (free bodies ``terrain_stone_NN`` of the
+    ``terrain`` model instance) lie flat on their largest face, at seeded
+    positions within ``spread`` of each foothold and seeded yaws, on the
+    surface below them, not overlapping; so they are at rest before a foot
+    lands.  With hydroelastic contact each stone is a stiff
+    compliant-hydroelastic box, so stone-ground, stone-sole and
+    stone-stone contacts are pressure patches (a rigid stone on rigid
+    ground would be one rocking point); with point contact each stone
+    also carries four spheres at its bottom corners, so it rests on four
+    points.  Fixed Gravel stones that would overlap a loose stone are
+    left out.
+
+    Args:
+        footholds_xy: Sole centres [m], world [[x, y], ...] where stones
+            go.  Empty (the default): the ``footholds`` given to
+            :func:`add_terrain` (the station passes its walking plan's).
+        per_foothold: Stones per foothold [-] (3: one or two end up under
+            a 0.25 x 0.14 m sole).  The total counts towards
+            ``MAX_FREE_PIECES``.
+        spread: Radius [m] around each foothold within which a stone's
+            centre lies (0.06: inside the sole's footprint).
+        size_min: Smallest stone edge [m] (each of the 3 edges is uniform
+            in [size_min, size_max]; 2-5 cm: coarse gravel).
+        size_max: Largest stone edge [m].
+        density: [kg/m^3] (2600: granite; a 3.5 cm stone is 0.11 kg).
+        hydroelastic_modulus: Stone modulus [Pa] (1e8: its stiffness per
+            area E / (h / 2) >= 4e9 Pa/m is 20x the sole pad's, so the
+            stone barely deforms, and stays well inside what the 1 ms SAP
+            step resolves).
+        friction: Coulomb coefficient [-] (stone on stone and rubber on
+            stone, 0.6).
+    """
+
+    footholds_xy: list[list[float]] = field(default_factory=list)
+    per_foothold: int = 3
+    spread: float = 0.06
+    size_min: float = 0.02
+    size_max: float = 0.05
+    density: float = 2600.0
+    hydroelastic_modulus: float = 1.0e8
+    friction: float = 0.6
+
+
+#: The ``features`` list element: a tagged union (``!Plate {}``...).
+FeatureConfig = typing.Union[Plate, Pit, Debris, LooseStones]
+#: The concrete feature classes, in the union's order.
+FEATURE_KINDS = typing.get_args(FeatureConfig)
+
+# --------------------------------------------------------------------------
 # Config dataclasses.
 # --------------------------------------------------------------------------
 
@@ -94,17 +242,40 @@ class Cement:
             about the critical value 2 / omega for omega = sqrt(8 k / m).
         hunt_crossley_dissipation: [s/m] (lagged/similar), 10: impacts at
             >= 0.15 m/s are essentially plastic (d v >= 1.5).
+        features: Plates, pits, debris and loose stones on this terrain
+            [-] (a list of ``!Plate``, ``!Pit``, ``!Debris``,
+            ``!LooseStones``; default none: the plain terrain).
     """
 
     friction: float = 0.8
     point_stiffness: float = 1.0e7
     relaxation_time: float = 2.0e-3
     hunt_crossley_dissipation: float = 10.0
+    features: list[FeatureConfig] = field(default_factory=list)
 
 
 @dataclass
 class Grass:
     """Flat, compliant, lossy ground at z = 0 (unloaded surface; Fig. 3.8).
+
+    Point contact: the ground is a HalfSpace whose point material
+    (``point_stiffness``, 1e4 N/m per sphere) is the compliance.
+
+    Hydroelastic contact: the ground is a distributed compliant layer, a
+    20 x 20 m compliant-hydroelastic box of thickness 2 t
+    (t = ``layer_thickness``) whose top face is z = 0.  Drake's compliant
+    box pressure rises linearly from 0 at its surface to E
+    (``hydroelastic_modulus``) at its medial surface, t deep, so over the
+    whole walking area (farther than t from the box's edges) it is a
+    Winkler foundation of stiffness per area k_g = E / t: p = k_g s at
+    sinkage s.  The compliant sole pad (2 E_p / h_p = 2e8 Pa/m) touches it
+    compliant-vs-compliant and acts in series, k = 1 / (1 / k_g + h_p /
+    (2 E_p)), 0.3% below k_g.  A rigid sole then sinks s = p / k and has
+    the tilt stiffness of a distributed ground, K = k b L^3 / 12 per sole
+    about its y axis (b = 0.14, L = 0.25 m; 100 N m/rad by default).  The
+    box's mesh is Drake's coarse medial-axis box mesh (cheap: a free sole on
+    it costs the same wall time per step as on rigid ground).  Its point
+    material stays for contacts without hydroelastic geometry.
 
     Args:
         friction: Coulomb coefficient [-] (shoe on dry turf, 0.6).
@@ -116,13 +287,34 @@ class Grass:
         relaxation_time: [s] (SAP), 0.04: damping ratio about 0.7 for the
             60 kg double-support mode (zeta = tau sqrt(8 k / m) / 2).
         hunt_crossley_dissipation: [s/m] (lagged/similar), 5: the same
-            damping ratio about 0.7 (linearised c = d m g).
+            damping ratio about 0.7 (linearised c = d m g).  Under
+            hydroelastic contact the pair takes the grass's tau and,
+            the grass being far softer, about its d: damping ratios 0.53
+            (SAP) and 0.93 (lagged) for the double-support mode.
+        hydroelastic_modulus: E [Pa] of the compliant layer (hydroelastic
+            contact only), 6e4: with ``layer_thickness`` 0.1 m,
+            k_g = 6e5 Pa/m, so THOR on two soles (588 N on 0.07 m^2,
+            8.4 kPa) sinks 14 mm and on one sole 28 mm.  There is no
+            sinkage measured on THOR's grass; 1-2 cm is what a foot leaves
+            on lawn turf, the thatch and root layer being the compliance
+            (textbook subgrade moduli of soft soil are 10x stiffer), and
+            twice the point model's 7.4 mm.
+        layer_thickness: t [m] (hydroelastic contact only), 0.1: the depth
+            at which the layer's pressure reaches E; the box is 2 t thick.
+            Only E / t sets the stiffness; t must exceed the deepest
+            sinkage (a sole never reaches the medial surface).
+        features: Plates, pits, debris and loose stones on this terrain
+            [-] (a list of ``!Plate``, ``!Pit``, ``!Debris``,
+            ``!LooseStones``; default none: the plain terrain).
     """
 
     friction: float = 0.6
     point_stiffness: float = 1.0e4
     relaxation_time: float = 0.04
     hunt_crossley_dissipation: float = 5.0
+    hydroelastic_modulus: float = 6.0e4
+    layer_thickness: float = 0.1
+    features: list[FeatureConfig] = field(default_factory=list)
 
 
 @dataclass
@@ -130,8 +322,9 @@ class Gravel:
     """Randomly tilted small stones fixed on stiff ground (Fig. 3.8).
 
     Stones are boxes welded to the world, half-buried (centre at z = 0),
-    so the surface is uneven at the scale of the foot spheres; loose
-    (free-body) stones are not modelled.  Outside the patch the ground is
+    so the surface is uneven at the scale of the foot spheres (loose
+    stones that shift underfoot: the :class:`LooseStones` feature, on
+    this or any terrain).  Outside the patch the ground is
     flat at z = 0.  The layout is drawn from ``random_seed`` given to
     :func:`add_terrain`.
 
@@ -157,6 +350,9 @@ class Gravel:
         point_stiffness: [N/m] per contact point, stones and ground (stiff).
         relaxation_time: [s] (SAP).
         hunt_crossley_dissipation: [s/m] (lagged/similar).
+        features: Plates, pits, debris and loose stones on this terrain
+            [-] (a list of ``!Plate``, ``!Pit``, ``!Debris``,
+            ``!LooseStones``; default none: the plain terrain).
     """
 
     center_xy: list[float] = field(default_factory=lambda: [0.0, 0.0])
@@ -169,6 +365,7 @@ class Gravel:
     point_stiffness: float = 1.0e7
     relaxation_time: float = 2.0e-3
     hunt_crossley_dissipation: float = 10.0
+    features: list[FeatureConfig] = field(default_factory=list)
 
 
 @dataclass
@@ -210,6 +407,9 @@ class CinderBlocks:
         point_stiffness: [N/m] per contact point (concrete, stiff).
         relaxation_time: [s] (SAP).
         hunt_crossley_dissipation: [s/m] (lagged/similar).
+        features: Plates, pits, debris and loose stones on this terrain
+            [-] (a list of ``!Plate``, ``!Pit``, ``!Debris``,
+            ``!LooseStones``; default none: the plain terrain).
     """
 
     blocks: list[Block] = field(default_factory=_default_blocks)
@@ -217,6 +417,7 @@ class CinderBlocks:
     point_stiffness: float = 1.0e7
     relaxation_time: float = 2.0e-3
     hunt_crossley_dissipation: float = 10.0
+    features: list[FeatureConfig] = field(default_factory=list)
 
 
 @dataclass
@@ -241,6 +442,9 @@ class Steps:
         point_stiffness: [N/m] per contact point (stiff).
         relaxation_time: [s] (SAP).
         hunt_crossley_dissipation: [s/m] (lagged/similar).
+        features: Plates, pits, debris and loose stones on this terrain
+            [-] (a list of ``!Plate``, ``!Pit``, ``!Debris``,
+            ``!LooseStones``; default none: the plain terrain).
     """
 
     start_x: float = 0.5
@@ -252,6 +456,7 @@ class Steps:
     point_stiffness: float = 1.0e7
     relaxation_time: float = 2.0e-3
     hunt_crossley_dissipation: float = 10.0
+    features: list[FeatureConfig] = field(default_factory=list)
 
 
 @dataclass
@@ -296,6 +501,9 @@ class BalanceBoard:
         point_stiffness: [N/m] per contact point, board and floor.
         relaxation_time: [s] (SAP).
         hunt_crossley_dissipation: [s/m] (lagged/similar).
+        features: Plates, pits, debris and loose stones on this terrain
+            [-] (a list of ``!Plate``, ``!Pit``, ``!Debris``,
+            ``!LooseStones``; default none: the plain terrain).
     """
 
     center_xy: list[float] = field(default_factory=lambda: [0.0, 0.0])
@@ -313,6 +521,7 @@ class BalanceBoard:
     point_stiffness: float = 1.0e7
     relaxation_time: float = 2.0e-3
     hunt_crossley_dissipation: float = 10.0
+    features: list[FeatureConfig] = field(default_factory=list)
 
 
 @dataclass
@@ -332,6 +541,9 @@ class Slope:
         point_stiffness: [N/m] per contact point (steel deck, stiff).
         relaxation_time: [s] (SAP).
         hunt_crossley_dissipation: [s/m] (lagged/similar).
+        features: Plates, pits, debris and loose stones on this terrain
+            [-] (a list of ``!Plate``, ``!Pit``, ``!Debris``,
+            ``!LooseStones``; default none: the plain terrain).
     """
 
     angle_deg: float = 5.0
@@ -340,6 +552,7 @@ class Slope:
     point_stiffness: float = 1.0e7
     relaxation_time: float = 2.0e-3
     hunt_crossley_dissipation: float = 10.0
+    features: list[FeatureConfig] = field(default_factory=list)
 
 
 #: The scenario schema's terrain field: a tagged union (``!Cement {}``...).
@@ -488,6 +701,9 @@ class TerrainInfo:
         hinge_point_W: A point on the hinge axis in world [m], or None.
         gravel_pieces: The stones (Gravel only).
         contact_model: The contact model the terrain was built for.
+        free_pieces: The free bodies of the features (loose stones and free
+            debris), in body order.
+        fixed_debris: The fixed debris pieces (geometry on the world).
     """
 
     kind: str
@@ -502,6 +718,29 @@ class TerrainInfo:
     hinge_point_W: np.ndarray | None = None
     gravel_pieces: list[GravelPiece] = field(default_factory=list)
     contact_model: str = "point"
+    free_pieces: list["FreePiece"] = field(default_factory=list)
+    fixed_debris: list["FreePiece"] = field(default_factory=list)
+
+
+@dataclass
+class FreePiece:
+    """A loose stone or debris piece.
+
+    Attributes:
+        name: Body name (free pieces: ``terrain_stone_NN``,
+            ``terrain_debris_NN``) or geometry name (fixed debris).
+        size: Box edges [m], the smallest vertical.
+        X_WP: Initial pose in world (RigidTransform): lying flat on the
+            surface below it.
+        mass: [kg] (0 for fixed pieces).
+        feature: Index of its feature in the terrain's ``features``.
+    """
+
+    name: str
+    size: np.ndarray
+    X_WP: object
+    mass: float
+    feature: int
 
 
 # --------------------------------------------------------------------------
@@ -565,6 +804,115 @@ MAX_GRAVEL_PIECE_SIZE_M = 0.10
 MAX_TERRAIN_ITEMS = 100
 
 
+#: Most free bodies (loose stones plus free debris) on one terrain: each
+#: costs wall time every step (30 resting stones 1.6 s and 100 stones
+#: 7-10 s of wall time per simulated second, on top of the robot).
+MAX_FREE_PIECES = 60
+#: Most features on one terrain (each pit adds ground boxes).
+MAX_FEATURES = 20
+#: Half-extent [m] of the flat grounds built of boxes (GROUND_BOX_SIZE).
+GROUND_HALF_EXTENT = 0.5 * GROUND_BOX_SIZE[0]
+#: Deepest pit [m]: the ground boxes are GROUND_BOX_SIZE[2] thick.
+MAX_PIT_DEPTH = 0.5
+#: Debris shapes.
+DEBRIS_SHAPES = ("board", "stone")
+
+
+def _validate_region(q, center, size):
+    _vec(f"{q}.center_xy", center, 2)
+    sz = _vec(f"{q}.size_xy", size, 2)
+    if not np.all(sz > 0):
+        _fail(f"{q}.size_xy", "must be > 0", size)
+
+
+def _validate_sizes(q, lo_name, hi_name, lo, hi):
+    _positive(f"{q}.{lo_name}", lo)
+    _positive(f"{q}.{hi_name}", hi)
+    if hi < lo:
+        _fail(f"{q}.{hi_name}", f"must be >= {lo_name} ({lo})", hi)
+    if hi > MAX_GRAVEL_PIECE_SIZE_M:
+        _fail(f"{q}.{hi_name}", f"must be <= {MAX_GRAVEL_PIECE_SIZE_M} m",
+              hi)
+
+
+def validate_features(config, prefix: str) -> None:
+    """Raises ThorInputError naming the first bad feature field."""
+    feats = config.features
+    if not isinstance(feats, list):
+        _fail(f"{prefix}.features", "must be a list", feats)
+    if len(feats) > MAX_FEATURES:
+        _fail(f"{prefix}.features", f"must list at most {MAX_FEATURES} "
+              "features", len(feats))
+    kind = type(config).__name__
+    for i, f in enumerate(feats):
+        q = f"{prefix}.features[{i}]"
+        if not isinstance(f, FEATURE_KINDS):
+            _fail(q, f"must be one of "
+                  f"{['!' + k.__name__ for k in FEATURE_KINDS]}", f)
+        if isinstance(f, Plate):
+            _validate_region(q, f.center_xy, f.size_xy)
+            _positive(f"{q}.height", f.height)
+            _finite(f"{q}.yaw_deg", f.yaw_deg)
+        elif isinstance(f, Pit):
+            if isinstance(config, (Slope, BalanceBoard)):
+                raise ThorInputError(
+                    f"{q}: a Pit is not possible on {kind} (a pit is a "
+                    "hole in a flat ground; use Cement, Grass, Gravel, "
+                    "CinderBlocks or Steps)")
+            _validate_region(q, f.center_xy, f.size_xy)
+            _positive(f"{q}.depth", f.depth)
+            if f.depth > MAX_PIT_DEPTH:
+                _fail(f"{q}.depth", f"must be <= {MAX_PIT_DEPTH} m",
+                      f.depth)
+            lo = np.asarray(f.center_xy) - 0.5 * np.asarray(f.size_xy)
+            hi = np.asarray(f.center_xy) + 0.5 * np.asarray(f.size_xy)
+            if np.any(lo <= -GROUND_HALF_EXTENT) or \
+                    np.any(hi >= GROUND_HALF_EXTENT):
+                _fail(f"{q}.center_xy", "must keep the pit inside the "
+                      f"ground (|x|, |y| < {GROUND_HALF_EXTENT} m)",
+                      f.center_xy)
+        elif isinstance(f, Debris):
+            _validate_region(q, f.center_xy, f.size_xy)
+            if not isinstance(f.count, int) or isinstance(f.count, bool) \
+                    or f.count < 1:
+                _fail(f"{q}.count", "must be an int >= 1", f.count)
+            if f.count > MAX_FREE_PIECES:
+                _fail(f"{q}.count", f"must be <= {MAX_FREE_PIECES}",
+                      f.count)
+            if f.shape not in DEBRIS_SHAPES:
+                _fail(f"{q}.shape", f"must be one of {DEBRIS_SHAPES}",
+                      f.shape)
+            if not isinstance(f.free, bool):
+                _fail(f"{q}.free", "must be true or false", f.free)
+            bs = _vec(f"{q}.board_size", f.board_size, 3)
+            if not np.all(bs > 0):
+                _fail(f"{q}.board_size", "must be > 0", f.board_size)
+            if np.max(bs) > 1.0:
+                _fail(f"{q}.board_size", "must be <= 1 m", f.board_size)
+            _validate_sizes(q, "stone_size_min", "stone_size_max",
+                            f.stone_size_min, f.stone_size_max)
+            _positive(f"{q}.density", f.density)
+        elif isinstance(f, LooseStones):
+            pts = f.footholds_xy
+            if not isinstance(pts, list):
+                _fail(f"{q}.footholds_xy", "must be a list of [x, y]", pts)
+            for j, xy in enumerate(pts):
+                _vec(f"{q}.footholds_xy[{j}]", xy, 2)
+            if not isinstance(f.per_foothold, int) or \
+                    isinstance(f.per_foothold, bool) or f.per_foothold < 1:
+                _fail(f"{q}.per_foothold", "must be an int >= 1",
+                      f.per_foothold)
+            if len(pts) * f.per_foothold > MAX_FREE_PIECES:
+                _fail(f"{q}.per_foothold", "times the footholds must be "
+                      f"<= {MAX_FREE_PIECES} stones", f.per_foothold)
+            _nonneg(f"{q}.spread", f.spread)
+            _validate_sizes(q, "size_min", "size_max", f.size_min,
+                            f.size_max)
+            _positive(f"{q}.density", f.density)
+            _positive(f"{q}.hydroelastic_modulus", f.hydroelastic_modulus)
+            _nonneg(f"{q}.friction", f.friction)
+
+
 def validate_terrain(config, prefix: str | None = None) -> None:
     """Raises ThorInputError naming the field of any out-of-range value.
 
@@ -579,6 +927,14 @@ def validate_terrain(config, prefix: str | None = None) -> None:
             f"{[k.__name__ for k in TERRAIN_KINDS]}, got {config!r}")
     p = prefix or type(config).__name__
     _validate_material(p, config)
+    validate_features(config, p)
+    if isinstance(config, Grass):
+        _positive(f"{p}.hydroelastic_modulus", config.hydroelastic_modulus)
+        _positive(f"{p}.layer_thickness", config.layer_thickness)
+        if config.layer_thickness > 0.5 * GROUND_BOX_SIZE[2]:
+            _fail(f"{p}.layer_thickness",
+                  f"must be <= {0.5 * GROUND_BOX_SIZE[2]} m",
+                  config.layer_thickness)
     if isinstance(config, Gravel):
         _vec(f"{p}.center_xy", config.center_xy, 2)
         size = _vec(f"{p}.size_xy", config.size_xy, 2)
@@ -755,6 +1111,7 @@ _COLORS = {
     "block": [0.70, 0.70, 0.68, 1.0],
     "board": [0.72, 0.55, 0.33, 1.0],
     "Slope": [0.45, 0.50, 0.55, 1.0],
+    "plate": [0.35, 0.40, 0.50, 1.0],
 }
 
 
@@ -768,13 +1125,13 @@ class _Builder:
         self.instance = plant.AddModelInstance(TERRAIN_MODEL_INSTANCE)
         self.body = plant.world_body()
 
-    def collision(self, X, shape, name, body=None):
+    def collision(self, X, shape, name, body=None, props=None):
         from pydrake.geometry import ProximityProperties
 
         body = body or self.body
         self.plant.RegisterCollisionGeometry(
             body, X, shape, GEOMETRY_PREFIX + name,
-            ProximityProperties(self.props))
+            ProximityProperties(props or self.props))
 
     def visual(self, X, shape, name, color, body=None):
         body = body or self.body
@@ -782,12 +1139,63 @@ class _Builder:
             body, X, shape, GEOMETRY_PREFIX + name,
             np.asarray(color, dtype=float))
 
-    def box(self, X, size, name, color, body=None):
+    def box(self, X, size, name, color, body=None, props=None):
         from pydrake.geometry import Box
 
         shape = Box(*size)
-        self.collision(X, shape, name, body)
+        self.collision(X, shape, name, body, props)
         self.visual(X, shape, name + "_visual", color, body)
+
+    def ground_with_pits(self, color, pits):
+        """Flat box ground (top z = 0, GROUND_BOX_SIZE) with a hole for
+        each pit and a floor box in it.
+
+        The ground's rectangle is cut along every pit edge into cells;
+        the cells outside all pits are merged along x into boxes.  Pit
+        floors are boxes of the pit's footprint, top at -depth.
+        """
+        from pydrake.math import RigidTransform
+
+        if not pits:
+            self.ground(color, as_box=True)
+            return
+        e = GROUND_HALF_EXTENT
+        lz = GROUND_BOX_SIZE[2]
+        xs = {-e, e}
+        ys = {-e, e}
+        for f in pits:
+            for k, cuts in ((0, xs), (1, ys)):
+                cuts.add(f.center_xy[k] - 0.5 * f.size_xy[k])
+                cuts.add(f.center_xy[k] + 0.5 * f.size_xy[k])
+        xs, ys = sorted(xs), sorted(ys)
+
+        def in_pit(x, y):
+            return any(abs(x - f.center_xy[0]) < 0.5 * f.size_xy[0] and
+                       abs(y - f.center_xy[1]) < 0.5 * f.size_xy[1]
+                       for f in pits)
+
+        n = 0
+        for j in range(len(ys) - 1):
+            y0, y1 = ys[j], ys[j + 1]
+            run = None
+            for i in range(len(xs)):
+                solid = i < len(xs) - 1 and not in_pit(
+                    0.5 * (xs[i] + xs[i + 1]), 0.5 * (y0 + y1))
+                if solid and run is None:
+                    run = xs[i]
+                elif not solid and run is not None:
+                    x0, x1 = run, xs[i]
+                    self.box(RigidTransform([0.5 * (x0 + x1),
+                                             0.5 * (y0 + y1), -0.5 * lz]),
+                             [x1 - x0, y1 - y0, lz], f"ground_{n}", color)
+                    n += 1
+                    run = None
+        for k, f in enumerate(pits):
+            h = lz - f.depth
+            self.box(RigidTransform([f.center_xy[0], f.center_xy[1],
+                                     -f.depth - 0.5 * h]),
+                     [f.size_xy[0], f.size_xy[1], h], f"pit_floor_{k}",
+                     color)
 
     def ground(self, color, X_WG=None, *, as_box=False):
         """Ground whose surface is the xy plane of X_WG (default identity).
@@ -852,7 +1260,8 @@ def _gravel_layout(config: Gravel, random_seed: int) -> list[GravelPiece]:
 
 def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
                 foot: FootMaterial | None = None,
-                contact_model: str = "point") -> TerrainInfo:
+                contact_model: str = "point",
+                footholds=None) -> TerrainInfo:
     """Registers ``config``'s terrain on ``plant`` (before Finalize).
 
     Args:
@@ -861,15 +1270,20 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         scene_graph: Its SceneGraph (kept for symmetry with the other
             ``Add*`` functions; geometry goes through the plant).
         config: One of :data:`TerrainConfig`; validated here.
-        random_seed: Seed of the random layout (Gravel only).
+        random_seed: Seed of the random layouts (Gravel stones, debris,
+            loose stones).
         foot: If given, the foot spheres' material; the terrain's material
             is then solved so that the pair has the configured values (see
             :func:`terrain_material`).
         contact_model: The plant's contact model (:data:`CONTACT_MODELS`).
             With ``"hydroelastic_with_fallback"`` the stiff geometry is
             also rigid-hydroelastic, so a compliant sole pad
-            (:class:`SoleContact`) touches it with a pressure patch; its
-            point-contact material stays for every other contact.
+            (:class:`SoleContact`) touches it with a pressure patch, and
+            Grass is a compliant layer; the point-contact material stays
+            for every other contact.
+        footholds: Sole centres [m], ``[(x, y), ...]``, of a walking plan:
+            where a :class:`LooseStones` feature with no ``footholds_xy``
+            puts its stones.  Ignored otherwise.
 
     Returns:
         A :class:`TerrainInfo`.
@@ -890,9 +1304,24 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         raise ThorInputError(
             f"contact_model must be one of {CONTACT_MODELS}, got "
             f"{contact_model!r}")
+    hydro = is_hydroelastic(contact_model)
+    feats = list(config.features)
+    pits = [f for f in feats if isinstance(f, Pit)]
+    if hydro and isinstance(config, Grass) and pits:
+        i = feats.index(pits[0])
+        raise ThorInputError(
+            f"{kind}.features[{i}]: a Pit is not possible on Grass with "
+            "hydroelastic contact (the compliant layer is one box: a hole "
+            "would need seams whose pressure drops to zero); use point "
+            "contact or another ground")
+    # Stiff features need a box ground: anchored boxes next to an
+    # anchored HalfSpace segfault Drake 1.51.1 (see _Builder.ground).
+    stiff_features = any(
+        isinstance(f, (Plate, Pit)) or (isinstance(f, Debris) and
+                                        not f.free) for f in feats)
     material = terrain_material(config, foot)
     props = make_proximity_properties(material)
-    if is_hydroelastic(contact_model):
+    if hydro:
         from pydrake.geometry import AddRigidHydroelasticProperties
 
         AddRigidHydroelasticProperties(props)
@@ -902,17 +1331,30 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
                        nominal_height=0.0,
                        height_at=_flat(0.0), material=material,
                        contact_model=contact_model)
+    floor = _pit_floor(pits)        # base ground height, pits included
+    base = floor                    # the terrain's own surface
+    plane = _flat(0.0)              # the surface without any feature
 
-    if isinstance(config, (Cement, Grass)):
-        b.ground(_COLORS[kind])
+    if isinstance(config, Grass) and hydro:
+        gprops = make_proximity_properties(material)
+        from pydrake.geometry import AddCompliantHydroelasticProperties
+
+        # The hint is unused by Drake's box mesh (medial-axis based).
+        AddCompliantHydroelasticProperties(
+            GROUND_BOX_SIZE[0], config.hydroelastic_modulus, gprops)
+        t = config.layer_thickness
+        size = (GROUND_BOX_SIZE[0], GROUND_BOX_SIZE[1], 2 * t)
+        b.box(RigidTransform([0.0, 0.0, -t]), size, "ground",
+              _COLORS[kind], props=gprops)
+    elif isinstance(config, (Cement, Grass)):
+        if stiff_features:
+            b.ground_with_pits(_COLORS[kind], pits)
+        else:
+            b.ground(_COLORS[kind])
     elif isinstance(config, Gravel):
-        b.ground(_COLORS["Cement"], as_box=True)
-        info.gravel_pieces = _gravel_layout(config, random_seed)
-        for piece in info.gravel_pieces:
-            b.box(piece.X_WP, piece.size, piece.name, _COLORS["stone"])
-            piece.name = GEOMETRY_PREFIX + piece.name  # as registered
+        b.ground_with_pits(_COLORS["Cement"], pits)
     elif isinstance(config, CinderBlocks):
-        b.ground(_COLORS["Cement"], as_box=True)
+        b.ground_with_pits(_COLORS["Cement"], pits)
         boxes = []
         for i, blk in enumerate(config.blocks):
             X = RigidTransform(_rz(blk.yaw_deg),
@@ -921,10 +1363,9 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
             size = [blk.size_xy[0], blk.size_xy[1], blk.height]
             b.box(X, size, f"cinder_block_{i}", _COLORS["block"])
             boxes.append((X, size))
-        info.height_at = _boxes_height(boxes)
-        info.nominal_height = info.height_at(0.0, 0.0)
+        base = _boxes_height(boxes, floor)
     elif isinstance(config, Steps):
-        b.ground(_COLORS["Cement"], as_box=True)
+        b.ground_with_pits(_COLORS["Cement"], pits)
         boxes = []
         for i, h in enumerate(config.heights):
             x = config.start_x + (i + 0.5) * config.tread_depth
@@ -932,10 +1373,12 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
             size = [config.tread_depth, config.width, h]
             b.box(X, size, f"step_{i}", _COLORS["block"])
             boxes.append((X, size))
-        info.height_at = _boxes_height(boxes)
-        info.nominal_height = info.height_at(0.0, 0.0)
+        base = _boxes_height(boxes, floor)
     elif isinstance(config, BalanceBoard):
-        b.ground(_COLORS["Cement"])
+        if stiff_features:
+            b.ground_with_pits(_COLORS["Cement"], [])
+        else:
+            b.ground(_COLORS["Cement"])
         R_WH = _rz(config.yaw_deg)
         p_WH = [config.center_xy[0], config.center_xy[1],
                 config.hinge_height]
@@ -963,27 +1406,285 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         info.hinge_axis_W = R_WH.col(1).copy()
         info.hinge_point_W = np.array(p_WH)
         X_WTop = RigidTransform(R_WH, [p_WH[0], p_WH[1], config.top_height])
-        info.height_at = _boxes_height([(
+        base = _boxes_height([(
             X_WTop @ RigidTransform([0, 0, -0.5 * config.thickness]),
-            size)])
-        info.nominal_height = info.height_at(*config.center_xy)
+            size)], floor)
     elif isinstance(config, Slope):
         th = math.radians(config.angle_deg)
         psi = math.radians(config.heading_deg)
         R_WD = slope_rotation(config)
-        b.ground(_COLORS["Slope"], RigidTransform(R_WD, [0.0, 0.0, 0.0]))
+        b.ground(_COLORS["Slope"], RigidTransform(R_WD, [0.0, 0.0, 0.0]),
+                 as_box=stiff_features)
         t = math.tan(th)
         c, s = math.cos(psi), math.sin(psi)
-        info.height_at = lambda x, y: t * (x * c + y * s)
+        plane = lambda x, y: t * (x * c + y * s)  # noqa: E731
+        base = plane
     else:  # pragma: no cover (validate_terrain rejects other types)
         raise AssertionError(kind)
+
+    # Plates: boxes on the base ground (on Slope, on the deck).
+    R_WS = slope_rotation(config) if isinstance(config, Slope) else None
+    plates = []
+    for i, f in enumerate(feats):
+        if not isinstance(f, Plate):
+            continue
+        x, y = f.center_xy
+        R = _rz(f.yaw_deg) if R_WS is None else R_WS @ _rz(f.yaw_deg)
+        p0 = np.array([x, y, plane(x, y)])
+        X = RigidTransform(R, p0 + R.col(2) * (0.5 * f.height))
+        size = [f.size_xy[0], f.size_xy[1], f.height]
+        b.box(X, size, f"plate_{i}", _COLORS["plate"])
+        plates.append((X, size))
+    info.height_at = _with_plates(base, plates)
+    info.nominal_height = info.height_at(*_nominal_xy(config))
+
+    # Pieces lying on the surface: debris and loose stones.
+    _add_pieces(plant, b, config, info, plane, hydro, material,
+                random_seed, footholds)
+    if isinstance(config, Gravel):
+        info.gravel_pieces = _gravel_layout(config, random_seed)
+        kept = []
+        for piece in info.gravel_pieces:
+            if not _gravel_piece_clear(piece, info, plane):
+                continue
+            z = info.height_at(*piece.X_WP.translation()[:2])
+            piece.X_WP = RigidTransform(piece.X_WP.rotation(),
+                                        piece.X_WP.translation()
+                                        + [0.0, 0.0, z])
+            b.box(piece.X_WP, piece.size, piece.name, _COLORS["stone"])
+            piece.name = GEOMETRY_PREFIX + piece.name  # as registered
+            kept.append(piece)
+        info.gravel_pieces = kept
     return info
 
 
-def _boxes_height(boxes):
-    """Height function: top of the highest box containing (x, y), else 0."""
+def _nominal_xy(config):
+    if isinstance(config, BalanceBoard):
+        return tuple(config.center_xy)
+    return (0.0, 0.0)
+
+
+def _pit_floor(pits):
+    """Base-ground height function: 0, or the shallowest floor of the pits
+    containing (x, y)."""
+    if not pits:
+        return _flat(0.0)
+
+    def floor(x, y):
+        z = None
+        for f in pits:
+            if abs(x - f.center_xy[0]) < 0.5 * f.size_xy[0] and \
+                    abs(y - f.center_xy[1]) < 0.5 * f.size_xy[1]:
+                z = -f.depth if z is None else max(z, -f.depth)
+        return 0.0 if z is None else z
+    return floor
+
+
+def _with_plates(base, plates):
+    """Height function: the highest of ``base`` and the plate tops."""
+    if not plates:
+        return base
+    tops = []
+    for X, size in plates:
+        n = X.rotation().col(2)
+        p_top = X @ np.array([0.0, 0.0, 0.5 * size[2]])
+        tops.append((X.inverse(), n, p_top, size))
+
     def height_at(x, y):
-        z = 0.0
+        z = base(x, y)
+        for X_PW, n, p_top, size in tops:
+            zt = p_top[2] - (n[0] * (x - p_top[0])
+                             + n[1] * (y - p_top[1])) / n[2]
+            q = X_PW @ np.array([x, y, zt])
+            if abs(q[0]) <= 0.5 * size[0] and abs(q[1]) <= 0.5 * size[1]:
+                z = max(z, zt)
+        return z
+    return height_at
+
+
+def _footprint(size, x, y, yaw):
+    """xy of the 4 corners and the centre of a box footprint."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    pts = [(x, y)]
+    for sx in (-0.5, 0.5):
+        for sy in (-0.5, 0.5):
+            u, v = sx * size[0], sy * size[1]
+            pts.append((x + c * u - s * v, y + s * u + c * v))
+    return pts
+
+
+def _level_under(info, plane, pts) -> bool:
+    """True if the feature offset (surface minus the plain terrain plane) is
+    the same at every point: nothing straddles an edge."""
+    off = [info.height_at(x, y) - plane(x, y) for x, y in pts]
+    return max(off) - min(off) < 1e-9
+
+
+def _gravel_piece_clear(piece, info, plane) -> bool:
+    """A fixed Gravel stone is kept unless it meets a feature."""
+    x, y = piece.X_WP.translation()[:2]
+    r = 0.5 * float(np.linalg.norm(piece.size))
+    pts = [(x, y)] + [(x + r * math.cos(a), y + r * math.sin(a))
+                      for a in np.linspace(0, 2 * math.pi, 8,
+                                           endpoint=False)]
+    if not _level_under(info, plane, pts) or \
+            info.height_at(x, y) - plane(x, y) != 0.0:
+        return False
+    for q in info.free_pieces + info.fixed_debris:
+        d = np.linalg.norm(q.X_WP.translation()[:2] - [x, y])
+        if d < r + 0.5 * float(np.linalg.norm(q.size[:2])):
+            return False
+    return True
+
+
+#: Radius [m] of the 4 spheres under a loose piece (point contact only).
+PIECE_SPHERE_RADIUS = 0.002
+#: Point-contact material of loose pieces: stiff, like the stiff grounds
+#: (friction from the feature).
+PIECE_POINT_STIFFNESS = 1.0e7
+PIECE_RELAXATION_TIME = 2.0e-3
+PIECE_HUNT_CROSSLEY_DISSIPATION = 10.0
+#: Tries per piece to find a seeded spot that overlaps nothing.
+_PLACEMENT_TRIES = 400
+
+
+def _piece_props(hydro, friction, modulus, size):
+    from pydrake.geometry import AddCompliantHydroelasticProperties
+
+    props = make_proximity_properties(dict(
+        friction=friction, point_stiffness=PIECE_POINT_STIFFNESS,
+        relaxation_time=PIECE_RELAXATION_TIME,
+        hunt_crossley_dissipation=PIECE_HUNT_CROSSLEY_DISSIPATION))
+    if hydro:
+        AddCompliantHydroelasticProperties(float(min(size)), modulus, props)
+    return props
+
+
+def _add_pieces(plant, b, config, info, plane, hydro, material,
+                random_seed, footholds):
+    """Seeded debris and loose stones, lying flat, not overlapping."""
+    from pydrake.geometry import Box, Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.tree import SpatialInertia
+
+    kind = type(config).__name__
+    R_WS = slope_rotation(config) if isinstance(config, Slope) else None
+    placed = []          # (xy, radius)
+    n_free = 0
+    counts = {}
+    for i, f in enumerate(config.features):
+        if not isinstance(f, (Debris, LooseStones)):
+            continue
+        q = f"{kind}.features[{i}]"
+        rng = np.random.default_rng([random_seed, i + 1])
+        if isinstance(f, Debris):
+            spots = [(f.center_xy, f.size_xy, f.count, "box")]
+        else:
+            pts = f.footholds_xy or (
+                [list(map(float, p)) for p in footholds]
+                if footholds is not None else [])
+            if not pts:
+                raise ThorInputError(
+                    f"{q}.footholds_xy is empty and no footholds were "
+                    "given (a walking plan): list the sole centres "
+                    "[[x, y], ...] where the stones go")
+            spots = [(p, 2 * f.spread, f.per_foothold, "disc")
+                     for p in pts]
+        free = f.free if isinstance(f, Debris) else True
+        for center, extent, count, region in spots:
+            for _ in range(count):
+                size = _piece_size(f, rng)
+                r = 0.5 * math.hypot(size[0], size[1])
+                for _try in range(_PLACEMENT_TRIES):
+                    if region == "box":
+                        x = center[0] + rng.uniform(-0.5, 0.5) * extent[0]
+                        y = center[1] + rng.uniform(-0.5, 0.5) * extent[1]
+                    else:
+                        rho = 0.5 * extent * math.sqrt(rng.uniform())
+                        a = rng.uniform(0.0, 2 * math.pi)
+                        x = center[0] + rho * math.cos(a)
+                        y = center[1] + rho * math.sin(a)
+                    yaw = rng.uniform(0.0, math.pi)
+                    if all(math.hypot(x - p[0], y - p[1]) > r + pr + 0.002
+                           for p, pr in placed) and _level_under(
+                               info, plane, _footprint(size, x, y, yaw)):
+                        break
+                else:
+                    raise ThorInputError(
+                        f"{q}: cannot place its pieces without overlap "
+                        "or straddling an edge (enlarge the region or "
+                        "spread, or lower the count)")
+                placed.append(((x, y), r))
+                R = _rz(math.degrees(yaw))
+                if R_WS is not None:
+                    R = R_WS @ R
+                lift = 0.5 * size[2]
+                if free and not hydro:
+                    lift += PIECE_SPHERE_RADIUS
+                p = np.array([x, y, info.height_at(x, y)])
+                X_WP = RigidTransform(R, p + R.col(2) * lift)
+                if not free:
+                    name = f"debris_{i}_{len(info.fixed_debris):02d}"
+                    b.box(X_WP, size, name, _COLORS["board"])
+                    info.fixed_debris.append(FreePiece(
+                        GEOMETRY_PREFIX + name, size, X_WP, 0.0, i))
+                    continue
+                n_free += 1
+                if n_free > MAX_FREE_PIECES:
+                    raise ThorInputError(
+                        f"{kind}.features: at most {MAX_FREE_PIECES} free "
+                        "pieces (loose stones and free debris) in all")
+                stone = isinstance(f, LooseStones)
+                ls = f if stone else LooseStones()
+                stem = "stone" if stone else "debris"
+                counts[stem] = counts.get(stem, -1) + 1
+                name = f"{GEOMETRY_PREFIX}{stem}_{counts[stem]:02d}"
+                mass = f.density * float(np.prod(size))
+                body = plant.AddRigidBody(
+                    name, b.instance,
+                    SpatialInertia.SolidBoxWithMass(mass, *size))
+                plant.SetDefaultFreeBodyPose(body, X_WP)
+                props = _piece_props(hydro, ls.friction,
+                                     ls.hydroelastic_modulus, size)
+                shape = Box(*size)
+                plant.RegisterCollisionGeometry(
+                    body, RigidTransform(), shape, name, props)
+                plant.RegisterVisualGeometry(
+                    body, RigidTransform(), shape, name + "_visual",
+                    np.asarray(_COLORS["stone" if stone else "board"]))
+                if not hydro:
+                    rs = PIECE_SPHERE_RADIUS
+                    for sx in (-1, 1):
+                        for sy in (-1, 1):
+                            c = [sx * (0.5 * size[0] - rs),
+                                 sy * (0.5 * size[1] - rs),
+                                 -0.5 * size[2]]
+                            plant.RegisterCollisionGeometry(
+                                body, RigidTransform(c), Sphere(rs),
+                                f"{name}_foot_{sx:+d}{sy:+d}",
+                                _piece_props(False, ls.friction, 0, size))
+                info.free_pieces.append(FreePiece(name, size, X_WP, mass, i))
+
+
+def _piece_size(f, rng):
+    """Box edges, the smallest vertical (lying on its largest face)."""
+    if isinstance(f, Debris) and f.shape == "board":
+        size = np.array(f.board_size, dtype=float)
+    elif isinstance(f, Debris):
+        size = rng.uniform(f.stone_size_min, f.stone_size_max, 3)
+    else:
+        size = rng.uniform(f.size_min, f.size_max, 3)
+    size = np.sort(size)[::-1]
+    return np.array([size[0], size[1], size[2]])
+
+
+def _boxes_height(boxes, floor=None):
+    """Height function: top of the highest box containing (x, y), else the
+    ``floor`` height (default 0)."""
+    floor = floor or _flat(0.0)
+
+    def height_at(x, y):
+        z = floor(x, y)
         for X, size in boxes:
             p = X.inverse() @ np.array([x, y, 0.0])
             if abs(p[0]) <= 0.5 * size[0] and abs(p[1]) <= 0.5 * size[1]:
