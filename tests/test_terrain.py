@@ -90,14 +90,17 @@ class Rig:
     """Plant + terrain + proxies, finalized into a simulator."""
 
     def __init__(self, config, add_bodies, *, seed=0, foot=FOOT,
-                 approximation="sap"):
+                 approximation="sap", contact_model="point", footholds=None):
         builder = DiagramBuilder()
         self.plant, self.scene_graph = AddMultibodyPlant(
-            MultibodyPlantConfig(time_step=1e-3, contact_model="point",
-                                 discrete_contact_approximation=approximation),
+            MultibodyPlantConfig(time_step=1e-3, contact_model=contact_model,
+                                 discrete_contact_approximation=approximation,
+                                 use_sampled_output_ports=False),
             builder)
         self.info = mut.add_terrain(self.plant, self.scene_graph, config,
-                                    random_seed=seed, foot=foot)
+                                    random_seed=seed, foot=foot,
+                                    contact_model=contact_model,
+                                    footholds=footholds)
         self.bodies = add_bodies(self.plant)
         self.plant.Finalize()
         self.diagram = builder.Build()
@@ -452,3 +455,423 @@ def test_defaults_are_valid():
         mut.validate_terrain(kind())
     with pytest.raises(ThorInputError, match="terrain must be one of"):
         mut.validate_terrain("grass")
+
+
+# --------------------------------------------------------------------------
+# Hydroelastic contact: soles are compliant pads.
+# --------------------------------------------------------------------------
+
+HYDRO = "hydroelastic_with_fallback"
+SOLE_PAD = mut.SoleContact()
+SOLE_AREA = SOLE[0] * SOLE[1]
+
+
+def add_pad_foot(plant, mass, name="pad_foot", com_x=0.0, com_z=0.04):
+    """A 0.25 x 0.14 m foot with the compliant sole pad of the robot
+    (``make_sole_properties``); origin at the sole bottom centre."""
+    from pydrake.geometry import Box
+
+    G = UnitInertia.SolidBox(*SOLE, 0.08).ShiftFromCenterOfMass(
+        [-com_x, 0, -com_z])
+    body = plant.AddRigidBody(name, plant.AddModelInstance(name),
+                              SpatialInertia(mass, [com_x, 0, com_z], G))
+    h = SOLE_PAD.thickness
+    plant.RegisterCollisionGeometry(
+        body, RigidTransform([0, 0, 0.5 * h]), Box(*SOLE, h),
+        f"{name}_pad", mut.make_sole_properties(SOLE_PAD, FOOT))
+    return body
+
+
+def hydro_wrench(rig, body, point_W):
+    """Hydroelastic force [N] and moment about ``point_W`` [N m] on
+    ``body``, world frame, and the number of point contacts on it."""
+    results = rig.plant.get_contact_results_output_port().Eval(
+        rig.plant_context)
+    inspector = rig.scene_graph.model_inspector()
+    f, m = np.zeros(3), np.zeros(3)
+    for i in range(results.num_hydroelastic_contacts()):
+        info = results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        body_M = rig.plant.GetBodyFromFrameId(
+            inspector.GetFrameId(surface.id_M()))
+        body_N = rig.plant.GetBodyFromFrameId(
+            inspector.GetFrameId(surface.id_N()))
+        F = info.F_Ac_W()  # on the body of geometry M, at the centroid
+        if body_M.index() == body.index():
+            sign = 1.0
+        elif body_N.index() == body.index():
+            sign = -1.0
+        else:
+            continue
+        fc = sign * F.translational()
+        f += fc
+        m += sign * F.rotational() + np.cross(
+            surface.centroid() - point_W, fc)
+    n_point = sum(
+        1 for i in range(results.num_point_pair_contacts())
+        if body.index() in (results.point_pair_contact_info(i).bodyA_index(),
+                            results.point_pair_contact_info(i).bodyB_index()))
+    return f, m, n_point
+
+
+def grass_layer_stiffness(cfg=mut.Grass(), pad=SOLE_PAD):
+    """Stiffness per area [Pa/m] of the grass layer in series with the
+    sole pad: 1 / (t / E + (h / 2) / E_pad)."""
+    return 1.0 / (cfg.layer_thickness / cfg.hydroelastic_modulus
+                  + 0.5 * pad.thickness / pad.hydroelastic_modulus)
+
+
+@pytest.mark.parametrize("approximation", ["sap", "lagged"])
+def test_hydroelastic_grass_sinkage(approximation):
+    """One pad-soled foot carrying half of THOR (THOR's double-support
+    pressure, 8.4 kPa) dropped on the grass layer sinks 1-2 cm, within 10%
+    of p / k (k: layer and pad in series), touching the layer with a
+    pressure patch (no point contact), and carries m g."""
+    m = 0.5 * ROBOT_MASS
+    rig = Rig(mut.Grass(), lambda p: add_pad_foot(p, m), contact_model=HYDRO,
+              approximation=approximation)
+    rig.place(rig.bodies, RigidTransform([0, 0, 0.0]))
+    rig.advance(1.0)
+    X = rig.pose(rig.bodies)
+    sink = -X.translation()[2]
+    expected = m * G / (SOLE_AREA * grass_layer_stiffness())
+    assert 0.010 <= sink <= 0.020
+    assert sink == pytest.approx(expected, rel=0.1)
+    f, _, n_point = hydro_wrench(rig, rig.bodies, X.translation())
+    assert n_point == 0
+    assert f[2] == pytest.approx(m * G, rel=0.01)
+
+
+def test_hydroelastic_grass_tilt_stiffness_is_winkler():
+    """A foot whose CoM is 2 cm towards its toe tilts into the grass; the
+    contact moment about the sole centre over the tilt is the Winkler
+    tilt stiffness K = k b L^3 / 12 of the layer (k: layer and pad in
+    series) within 30%, and balances the load's moment."""
+    m, e, hc = 30.0, 0.02, 0.04
+    rig = Rig(mut.Grass(), lambda p: add_pad_foot(p, m, com_x=e, com_z=hc),
+              contact_model=HYDRO)
+    rig.place(rig.bodies, RigidTransform([0, 0, 0.0]))
+    rig.advance(1.5)
+    X = rig.pose(rig.bodies)
+    from pydrake.math import RollPitchYaw
+    pitch = RollPitchYaw(X.rotation()).pitch_angle()
+    _, moment, _ = hydro_wrench(rig, rig.bodies, X.translation())
+    assert pitch > 0.02  # toe down, by degrees
+    # Edge still loaded: the heel has not lifted out of the layer.
+    assert 0.5 * SOLE[0] * pitch < -X.translation()[2]
+    k_winkler = grass_layer_stiffness() * SOLE[1] * SOLE[0] ** 3 / 12
+    assert abs(moment[1]) / pitch == pytest.approx(k_winkler, rel=0.3)
+    load = m * G * (e * math.cos(pitch) + hc * math.sin(pitch))
+    assert abs(moment[1]) == pytest.approx(load, rel=0.02)
+
+
+def test_point_contact_grass_is_unchanged_by_hydro_fields():
+    """Under point contact the layer fields do nothing: a standing proxy
+    sinks m g / (8 k) whatever the hydroelastic modulus."""
+    sink, _, _ = stand(mut.Grass(hydroelastic_modulus=1.0, layer_thickness=0.4))
+    assert sink == pytest.approx(
+        ROBOT_MASS * G / (8 * mut.Grass().point_stiffness), rel=0.02)
+
+
+# --------------------------------------------------------------------------
+# Loose stones.
+# --------------------------------------------------------------------------
+
+PATH = [[0.0, 0.1], [0.2, -0.1], [0.4, 0.1]]
+
+
+def _stone_rig(seed=0, contact_model=HYDRO, add=lambda p: None, **kw):
+    cfg = mut.Cement(features=[mut.LooseStones(footholds_xy=PATH, **kw)])
+    return Rig(cfg, add, seed=seed, contact_model=contact_model)
+
+
+def test_loose_stones_are_seeded_bodies_under_the_footholds():
+    """Same seed -> same stones; another seed -> others.  Each stone is a
+    free body ``terrain_stone_NN`` of the terrain instance, lying flat on
+    the ground (smallest edge vertical), 2-5 cm, within ``spread`` of its
+    foothold."""
+    a, b, c = (_stone_rig(seed=s) for s in (4, 4, 5))
+    pa, pb, pc = (r.info.free_pieces for r in (a, b, c))
+    assert len(pa) == 3 * len(PATH)
+    assert all(p.X_WP.IsExactlyEqualTo(q.X_WP) for p, q in zip(pa, pb))
+    assert not all(p.X_WP.IsNearlyEqualTo(q.X_WP, 1e-6)
+                   for p, q in zip(pa, pc))
+    instance = a.plant.GetModelInstanceByName(mut.TERRAIN_MODEL_INSTANCE)
+    for k, p in enumerate(pa):
+        assert p.name == f"terrain_stone_{k:02d}"
+        body = a.plant.GetBodyByName(p.name, instance)
+        X = a.pose(body)
+        assert X.IsNearlyEqualTo(p.X_WP, 1e-12)
+        assert np.all((0.02 <= p.size) & (p.size <= 0.05))
+        assert p.size[2] == p.size.min()
+        assert X.translation()[2] == pytest.approx(0.5 * p.size[2])
+        foothold = np.array(PATH[k // 3])
+        assert np.linalg.norm(X.translation()[:2] - foothold) <= 0.06 + 1e-12
+    xy = np.array([p.X_WP.translation()[:2] for p in pa])
+    r = np.array([0.5 * np.hypot(*p.size[:2]) for p in pa])
+    for i in range(len(pa)):
+        for j in range(i):
+            assert np.linalg.norm(xy[i] - xy[j]) > r[i] + r[j]
+
+
+@pytest.mark.parametrize("contact_model", ["point", HYDRO])
+def test_loose_stones_are_at_rest(contact_model):
+    """Left alone for 0.5 s, every stone is still (|v| < 1 mm/s) and where
+    it was laid (within 0.5 mm)."""
+    rig = _stone_rig(seed=2, contact_model=contact_model)
+    rig.advance(0.5)
+    instance = rig.plant.GetModelInstanceByName(mut.TERRAIN_MODEL_INSTANCE)
+    for p in rig.info.free_pieces:
+        body = rig.plant.GetBodyByName(p.name, instance)
+        v = rig.plant.EvalBodySpatialVelocityInWorld(rig.plant_context, body)
+        assert np.linalg.norm(v.translational()) < 1e-3, p.name
+        d = rig.pose(body).translation() - p.X_WP.translation()
+        assert np.linalg.norm(d) < 5e-4, p.name
+
+
+@pytest.mark.parametrize("contact_model", ["point", HYDRO])
+def test_loaded_sole_moves_a_loose_stone(contact_model):
+    """A 30.6 kg (300 N) foot dropped with a stone under its heel half
+    shifts the stone by >= 5 mm or tips it by >= 5 deg.  With point
+    contact the sole touches through its corner spheres, so a heel corner
+    sphere lands on the stone's top edge."""
+    add = {"point": lambda p: add_foot_proxy(p, 300.0 / G),
+           HYDRO: lambda p: add_pad_foot(p, 300.0 / G)}[contact_model]
+    cfg = mut.Cement(features=[mut.LooseStones(
+        footholds_xy=[[0.0, 0.0]], per_foothold=1, spread=0.0)])
+    rig = Rig(cfg, add, contact_model=contact_model)
+    stone = rig.info.free_pieces[0]
+    top = stone.size[2]
+    if contact_model == "point":
+        # Heel-right sphere centre just outside the stone's +x top edge.
+        edge = stone.X_WP.rotation().col(0) * (0.5 * stone.size[0] + 0.004)
+        xy = edge[:2] + [0.125, 0.07]
+    else:
+        xy = (0.07, 0.0)
+    rig.place(rig.bodies, RigidTransform([xy[0], xy[1], top + 0.005]))
+    rig.advance(0.6)
+    body = rig.plant.GetBodyByName(stone.name)
+    X = rig.pose(body)
+    shift = np.linalg.norm(X.translation() - stone.X_WP.translation())
+    R = X.rotation().matrix() @ stone.X_WP.rotation().matrix().T
+    angle = math.degrees(math.acos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+    assert shift >= 5e-3 or angle >= 5.0, (shift, angle)
+
+
+def test_loose_stones_take_footholds_from_add_terrain():
+    """With no ``footholds_xy`` the stones go under the ``footholds`` given
+    to add_terrain; with neither, the error names the field."""
+    cfg = mut.Cement(features=[mut.LooseStones(per_foothold=2)])
+    rig = Rig(cfg, lambda p: None, footholds=[(1.0, 2.0)])
+    assert len(rig.info.free_pieces) == 2
+    for p in rig.info.free_pieces:
+        assert np.linalg.norm(p.X_WP.translation()[:2] - [1.0, 2.0]) <= 0.06
+    with pytest.raises(ThorInputError,
+                       match=r"Cement.features\[0\].footholds_xy is empty"):
+        Rig(cfg, lambda p: None)
+
+
+# --------------------------------------------------------------------------
+# Features: plates, pits, debris.
+# --------------------------------------------------------------------------
+
+def _feet_on(cfg, xys, contact_model, t=0.5):
+    def add(plant):
+        if contact_model == "point":
+            return [add_foot_proxy(plant, 30.0, f"foot_{i}")
+                    for i in range(len(xys))]
+        return [add_pad_foot(plant, 30.0, f"foot_{i}")
+                for i in range(len(xys))]
+
+    rig = Rig(cfg, add, contact_model=contact_model)
+    for body, (x, y) in zip(rig.bodies, xys):
+        rig.place(body, RigidTransform([x, y, rig.info.height_at(x, y)
+                                        + 0.005]))
+    rig.advance(t)
+    return [rig.pose(b).translation()[2] for b in rig.bodies], rig
+
+
+@pytest.mark.parametrize("contact_model", ["point", HYDRO])
+def test_sole_rests_on_plate_top_and_pit_floor(contact_model):
+    """30 kg feet rest on a 3 cm plate's top, a 3 cm pit's floor and the
+    ground beside them, within 1 mm, with either contact model; height_at
+    reports the same surfaces."""
+    cfg = mut.Cement(features=[mut.Plate(center_xy=[0.5, 0.0]),
+                               mut.Pit(center_xy=[-0.5, 0.2])])
+    xys = [(0.5, 0.0), (-0.5, 0.2), (0.0, -0.6)]
+    expected = [0.03, -0.03, 0.0]
+    zs, rig = _feet_on(cfg, xys, contact_model)
+    for z, h, xy in zip(zs, expected, xys):
+        assert rig.info.height_at(*xy) == pytest.approx(h)
+        assert z == pytest.approx(h, abs=1e-3), xy
+
+
+def test_features_compose_with_grounds():
+    """Balls rest in a pit between steps, on a plate beside cinder blocks
+    and in a pit in gravel (point contact), each at height_at + r within
+    1 mm; a foot rests on a yawed plate on the slope deck and on a plate
+    on hydroelastic grass, at height_at within 1 mm."""
+    r = 0.05
+    cfg = mut.Slope(friction=1.0, features=[mut.Plate(center_xy=[0.3, 0.0],
+                                                      yaw_deg=30.0)])
+    h = 0.03 / math.cos(math.radians(5)) + math.tan(math.radians(5)) * 0.3
+    rig = Rig(cfg, lambda p: add_foot_proxy(p, 10.0))
+    assert rig.info.height_at(0.3, 0.0) == pytest.approx(h, abs=1e-9)
+    R_WD = mut.slope_rotation(cfg)
+    rig.place(rig.bodies, RigidTransform(R_WD, [0.3, 0.0, h + 0.002]))
+    rig.advance(0.5)
+    p = rig.pose(rig.bodies).translation()
+    assert np.linalg.norm(p[:2] - [0.3, 0.0]) < 1e-3
+    assert p[2] == pytest.approx(h, abs=1e-3)
+    cases = [
+        (mut.Steps(features=[mut.Pit(center_xy=[0.0, 0.0], depth=0.05)]),
+         (0.0, 0.0), "point", -0.05),
+        (mut.CinderBlocks(features=[mut.Plate(center_xy=[0.0, 0.5],
+                                              height=0.02)]),
+         (0.0, 0.5), "point", 0.02),
+        (mut.Gravel(num_pieces=50, features=[mut.Pit(center_xy=[0, 0])]),
+         (0.0, 0.0), "point", -0.03),
+    ]
+    for cfg, xy, cm, h in cases:
+        def add(plant):
+            return add_ball(plant, "ball", r)
+        rig = Rig(cfg, add, contact_model=cm)
+        assert rig.info.height_at(*xy) == pytest.approx(h, abs=1e-9), cfg
+        rig.place(rig.bodies, RigidTransform([xy[0], xy[1], h + r + 0.01]))
+        rig.advance(0.5)
+        p = rig.pose(rig.bodies).translation()
+        assert np.linalg.norm(p[:2] - xy) < 0.01, cfg
+        assert p[2] == pytest.approx(h + r, abs=1e-3), cfg
+    zs, _ = _feet_on(mut.Grass(features=[mut.Plate(center_xy=[0.5, 0])]),
+                     [(0.5, 0.0)], HYDRO)
+    assert zs[0] == pytest.approx(0.03, abs=1e-3)
+
+
+def test_pit_is_refused_where_impossible():
+    for cfg in (mut.Slope(features=[mut.Pit()]),
+                mut.BalanceBoard(features=[mut.Pit()])):
+        with pytest.raises(ThorInputError,
+                           match=r"terrain.features\[0\]: a Pit is not "
+                                 "possible on"):
+            mut.validate_terrain(cfg, prefix="terrain")
+    builder = DiagramBuilder()
+    plant, sg = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3),
+                                  builder)
+    with pytest.raises(ThorInputError, match=r"features\[1\]: a Pit is not "
+                       "possible on Grass with hydroelastic"):
+        mut.add_terrain(plant, sg, mut.Grass(
+            features=[mut.Plate(), mut.Pit()]), contact_model=HYDRO)
+
+
+@pytest.mark.parametrize("free", [False, True])
+def test_debris_is_seeded_flat_and_off_height_at(free):
+    """Debris boards lie flat in their region at seeded spots (same seed,
+    same spots), on the plate they fall on, not overlapping, and are left
+    out of height_at; free ones are bodies of the terrain instance that
+    stay at rest."""
+    feats = [mut.Plate(center_xy=[0.5, 0.0], size_xy=[1.0, 1.0]),
+             mut.Debris(center_xy=[0.5, 0.0], size_xy=[0.6, 0.6], count=4,
+                        free=free)]
+    cfg = mut.Cement(features=feats)
+    a = Rig(cfg, lambda p: None, seed=1, contact_model=HYDRO)
+    b = Rig(cfg, lambda p: None, seed=1, contact_model=HYDRO)
+    pieces = a.info.free_pieces if free else a.info.fixed_debris
+    other = b.info.free_pieces if free else b.info.fixed_debris
+    assert len(pieces) == 4
+    assert all(p.X_WP.IsExactlyEqualTo(q.X_WP) for p, q in zip(pieces, other))
+    for p in pieces:
+        x, y, z = p.X_WP.translation()
+        assert abs(x - 0.5) <= 0.3 and abs(y) <= 0.3
+        assert z == pytest.approx(0.03 + 0.01)  # on the plate, 2 cm board
+        assert a.info.height_at(x, y) == pytest.approx(0.03)
+        assert p.X_WP.rotation().matrix()[2, 2] == pytest.approx(1.0)
+    if free:
+        a.advance(0.3)
+        for p in pieces:
+            body = a.plant.GetBodyByName(p.name)
+            assert a.pose(body).translation() == pytest.approx(
+                p.X_WP.translation(), abs=5e-4)
+
+
+@dataclasses.dataclass
+class _FeatureScenario:
+    terrain: mut.TerrainConfig = dataclasses.field(default_factory=mut.Cement)
+
+
+def test_feature_yaml_round_trip():
+    """Every feature tag loads, with defaults for unset fields, on any
+    terrain, and survives a dump and reload."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    text = """
+terrain: !Gravel
+  num_pieces: 10
+  features:
+    - !Plate {center_xy: [0.3, 0.1], yaw_deg: 15}
+    - !Pit {center_xy: [-0.3, 0.1], depth: 0.05}
+    - !Debris {count: 2, shape: stone, free: true}
+    - !LooseStones {footholds_xy: [[0.0, 0.1], [0.2, -0.1]]}
+"""
+    s = yaml_load_typed(schema=_FeatureScenario, data=text)
+    assert s.terrain.features == [
+        mut.Plate(center_xy=[0.3, 0.1], yaw_deg=15.0),
+        mut.Pit(center_xy=[-0.3, 0.1], depth=0.05),
+        mut.Debris(count=2, shape="stone", free=True),
+        mut.LooseStones(footholds_xy=[[0.0, 0.1], [0.2, -0.1]])]
+    again = yaml_load_typed(schema=_FeatureScenario,
+                            data=yaml_dump_typed(s))
+    assert again == s
+    for kind in mut.TERRAIN_KINDS:
+        s = yaml_load_typed(schema=_FeatureScenario, data=(
+            f"terrain: !{kind.__name__} {{features: [!Plate {{}}]}}"))
+        assert s.terrain == kind(features=[mut.Plate()])
+
+
+def test_scenario_loads_plate_and_pit_on_cement():
+    """The touchdown-test terrains load through the scenario loader."""
+    from thor_drake.scenario import load_scenario
+
+    for tag, cls in (("Plate", mut.Plate), ("Pit", mut.Pit)):
+        s = load_scenario(text=(
+            f"terrain: !Cement {{features: [!{tag} "
+            "{center_xy: [0.35, -0.1]}]}\n"))
+        assert s.terrain == mut.Cement(features=[cls(center_xy=[0.35, -0.1])])
+    with pytest.raises(ThorInputError,
+                       match=r"terrain.features\[0\].depth must be > 0, "
+                             r"got -0.01"):
+        load_scenario(text="terrain: !Cement {features: [!Pit "
+                           "{depth: -0.01}]}\n")
+
+
+@pytest.mark.parametrize("feature, field", [
+    (mut.Plate(height=0.0), r"features\[1\].height must be > 0"),
+    (mut.Plate(size_xy=[0.4]), r"features\[1\].size_xy must be a list"),
+    (mut.Pit(depth=-0.01), r"features\[1\].depth must be > 0, got -0.01"),
+    (mut.Pit(depth=0.6), r"features\[1\].depth must be <= 0.5"),
+    (mut.Pit(center_xy=[9.9, 0.0]), r"features\[1\].center_xy must keep"),
+    (mut.Debris(count=0), r"features\[1\].count must be an int >= 1"),
+    (mut.Debris(shape="brick"), r"features\[1\].shape must be one of"),
+    (mut.Debris(board_size=[0.2, 0.0, 0.02]),
+     r"features\[1\].board_size must be > 0"),
+    (mut.LooseStones(per_foothold=0), r"features\[1\].per_foothold"),
+    (mut.LooseStones(footholds_xy=[[0.0, 0.0]] * 14),
+     r"features\[1\].per_foothold times the footholds must be <= 40"),
+    (mut.LooseStones(size_min=0.06), r"features\[1\].size_max must be >="),
+    (mut.LooseStones(footholds_xy=[[0.0]]),
+     r"features\[1\].footholds_xy\[0\] must be a list of 2"),
+    (mut.LooseStones(hydroelastic_modulus=0.0),
+     r"features\[1\].hydroelastic_modulus must be > 0"),
+])
+def test_bad_feature_names_field(feature, field):
+    cfg = mut.Cement(features=[mut.Plate(), feature])
+    with pytest.raises(ThorInputError, match="terrain." + field):
+        mut.validate_terrain(cfg, prefix="terrain")
+
+
+def test_bad_grass_layer_names_field():
+    with pytest.raises(ThorInputError,
+                       match="terrain.hydroelastic_modulus must be > 0"):
+        mut.validate_terrain(mut.Grass(hydroelastic_modulus=0.0), "terrain")
+    with pytest.raises(ThorInputError,
+                       match="terrain.layer_thickness must be <= 0.5"):
+        mut.validate_terrain(mut.Grass(layer_thickness=0.8), "terrain")

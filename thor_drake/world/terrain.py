@@ -805,9 +805,10 @@ MAX_TERRAIN_ITEMS = 100
 
 
 #: Most free bodies (loose stones plus free debris) on one terrain: each
-#: costs wall time every step (30 resting stones 1.6 s and 100 stones
-#: 7-10 s of wall time per simulated second, on top of the robot).
-MAX_FREE_PIECES = 60
+#: costs wall time every step.  Resting stones alone, wall time per
+#: simulated second: 30 stones 1.5 s (hydroelastic) / 0.6 s (point),
+#: 60 stones 6.2 s / 2.0 s, on top of the robot.
+MAX_FREE_PIECES = 40
 #: Most features on one terrain (each pit adds ground boxes).
 MAX_FEATURES = 20
 #: Half-extent [m] of the flat grounds built of boxes (GROUND_BOX_SIZE).
@@ -1431,7 +1432,7 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         x, y = f.center_xy
         R = _rz(f.yaw_deg) if R_WS is None else R_WS @ _rz(f.yaw_deg)
         p0 = np.array([x, y, plane(x, y)])
-        X = RigidTransform(R, p0 + R.col(2) * (0.5 * f.height))
+        X = RigidTransform(R, p0 + R.matrix()[:, 2] * (0.5 * f.height))
         size = [f.size_xy[0], f.size_xy[1], f.height]
         b.box(X, size, f"plate_{i}", _COLORS["plate"])
         plates.append((X, size))
@@ -1486,7 +1487,7 @@ def _with_plates(base, plates):
         return base
     tops = []
     for X, size in plates:
-        n = X.rotation().col(2)
+        n = X.rotation().matrix()[:, 2].copy()
         p_top = X @ np.array([0.0, 0.0, 0.5 * size[2]])
         tops.append((X.inverse(), n, p_top, size))
 
@@ -1544,6 +1545,10 @@ PIECE_SPHERE_RADIUS = 0.002
 PIECE_POINT_STIFFNESS = 1.0e7
 PIECE_RELAXATION_TIME = 2.0e-3
 PIECE_HUNT_CROSSLEY_DISSIPATION = 10.0
+#: Mesh resolution hint of a compliant stone, over its smallest edge: 0.25
+#: makes its rounded bottom fine enough that a resting stone sinks 0.2 mm
+#: into rigid ground (hint = edge: 0.7 mm, a pointed bottom).
+STONE_RESOLUTION_FRACTION = 0.25
 #: Tries per piece to find a seeded spot that overlaps nothing.
 _PLACEMENT_TRIES = 400
 
@@ -1556,14 +1561,15 @@ def _piece_props(hydro, friction, modulus, size):
         relaxation_time=PIECE_RELAXATION_TIME,
         hunt_crossley_dissipation=PIECE_HUNT_CROSSLEY_DISSIPATION))
     if hydro:
-        AddCompliantHydroelasticProperties(float(min(size)), modulus, props)
+        AddCompliantHydroelasticProperties(
+            STONE_RESOLUTION_FRACTION * float(min(size)), modulus, props)
     return props
 
 
 def _add_pieces(plant, b, config, info, plane, hydro, material,
                 random_seed, footholds):
     """Seeded debris and loose stones, lying flat, not overlapping."""
-    from pydrake.geometry import Box, Sphere
+    from pydrake.geometry import Box, Ellipsoid, Sphere
     from pydrake.math import RigidTransform
     from pydrake.multibody.tree import SpatialInertia
 
@@ -1619,10 +1625,11 @@ def _add_pieces(plant, b, config, info, plane, hydro, material,
                 if R_WS is not None:
                     R = R_WS @ R
                 lift = 0.5 * size[2]
-                if free and not hydro:
+                if free and not hydro and isinstance(f, Debris) and \
+                        f.shape == "board":
                     lift += PIECE_SPHERE_RADIUS
                 p = np.array([x, y, info.height_at(x, y)])
-                X_WP = RigidTransform(R, p + R.col(2) * lift)
+                X_WP = RigidTransform(R, p + R.matrix()[:, 2] * lift)
                 if not free:
                     name = f"debris_{i}_{len(info.fixed_debris):02d}"
                     b.box(X_WP, size, name, _COLORS["board"])
@@ -1639,20 +1646,26 @@ def _add_pieces(plant, b, config, info, plane, hydro, material,
                 stem = "stone" if stone else "debris"
                 counts[stem] = counts.get(stem, -1) + 1
                 name = f"{GEOMETRY_PREFIX}{stem}_{counts[stem]:02d}"
-                mass = f.density * float(np.prod(size))
-                body = plant.AddRigidBody(
-                    name, b.instance,
-                    SpatialInertia.SolidBoxWithMass(mass, *size))
-                plant.SetDefaultFreeBodyPose(body, X_WP)
+                board = isinstance(f, Debris) and f.shape == "board"
+                if board:
+                    shape = Box(*size)
+                    mass = f.density * float(np.prod(size))
+                    M = SpatialInertia.SolidBoxWithMass(mass, *size)
+                else:
+                    shape = Ellipsoid(*(0.5 * size))
+                    mass = f.density * math.pi / 6 * float(np.prod(size))
+                    M = SpatialInertia.SolidEllipsoidWithMass(
+                        mass, *(0.5 * size))
+                body = plant.AddRigidBody(name, b.instance, M)
+                plant.SetDefaultFloatingBaseBodyPose(body, X_WP)
                 props = _piece_props(hydro, ls.friction,
                                      ls.hydroelastic_modulus, size)
-                shape = Box(*size)
                 plant.RegisterCollisionGeometry(
                     body, RigidTransform(), shape, name, props)
                 plant.RegisterVisualGeometry(
                     body, RigidTransform(), shape, name + "_visual",
-                    np.asarray(_COLORS["stone" if stone else "board"]))
-                if not hydro:
+                    np.asarray(_COLORS["stone" if not board else "board"]))
+                if board and not hydro:
                     rs = PIECE_SPHERE_RADIUS
                     for sx in (-1, 1):
                         for sy in (-1, 1):
