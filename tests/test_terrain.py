@@ -565,12 +565,34 @@ def test_hydroelastic_grass_tilt_stiffness_is_winkler():
     assert abs(moment[1]) == pytest.approx(load, rel=0.02)
 
 
-def test_point_contact_grass_is_unchanged_by_hydro_fields():
-    """Under point contact the layer fields do nothing: a standing proxy
-    sinks m g / (8 k) whatever the hydroelastic modulus."""
-    sink, _, _ = stand(mut.Grass(hydroelastic_modulus=1.0, layer_thickness=0.4))
+def test_grass_ground_geometry_per_contact_model():
+    """Point contact: the grass is today's HalfSpace with no hydroelastic
+    properties (the layer fields change nothing: the standing proxy sinks
+    m g / (8 k)).  Hydroelastic: a compliant box 2 t thick, top at z = 0,
+    with modulus E."""
+    from pydrake.geometry import Box, HalfSpace
+
+    def ground(contact_model, cfg):
+        rig = Rig(cfg, lambda p: None, contact_model=contact_model)
+        inspector = rig.scene_graph.model_inspector()
+        (gid,) = [g for g in inspector.GetAllGeometryIds()
+                  if inspector.GetName(g) == "terrain_ground"]
+        return (inspector.GetShape(gid), inspector.GetPoseInFrame(gid),
+                inspector.GetProximityProperties(gid))
+
+    cfg = mut.Grass(hydroelastic_modulus=1.0, layer_thickness=0.4)
+    shape, _, props = ground("point", cfg)
+    assert isinstance(shape, HalfSpace)
+    assert not props.HasGroup("hydroelastic")
+    sink, _, _ = stand(cfg)
     assert sink == pytest.approx(
         ROBOT_MASS * G / (8 * mut.Grass().point_stiffness), rel=0.02)
+    shape, X, props = ground(HYDRO, mut.Grass())
+    assert isinstance(shape, Box)
+    assert shape.height() == pytest.approx(2 * mut.Grass().layer_thickness)
+    assert X.translation()[2] + 0.5 * shape.height() == pytest.approx(0.0)
+    assert props.GetProperty("hydroelastic", "hydroelastic_modulus") == \
+        mut.Grass().hydroelastic_modulus
 
 
 # --------------------------------------------------------------------------

@@ -136,9 +136,14 @@ class Debris:
     ``count`` pieces lie flat, at seeded positions and yaws inside the
     region ``center_xy`` +- ``size_xy`` / 2, not overlapping each other,
     on the surface below them.  They are absent from any plan and from
-    ``height_at``.  Fixed pieces are stiff geometry on the world; free
-    pieces are bodies ``terrain_debris_NN`` of the ``terrain`` model
-    instance, with the contact of loose stones (:class:`LooseStones`).
+    ``height_at``.  Boards are boxes, stones ellipsoids (as in
+    :class:`LooseStones`).  Fixed pieces are stiff geometry on the world;
+    free pieces are bodies ``terrain_debris_NN`` of the ``terrain`` model
+    instance, with the contact material of :class:`LooseStones`' defaults
+    (under point contact a free board rests on four 2 mm spheres under
+    its corners, since a box on a plane gets one rocking contact point).
+    On BalanceBoard, keep fixed debris off the board: it does not move
+    with it.
 
     Args:
         center_xy: Region centre [m], world x, y.
@@ -177,16 +182,19 @@ class LooseStones:
     shifts underfoot (Sec. 3.7.2).
 
     ``per_foothold`` stones (free bodies ``terrain_stone_NN`` of the
-    ``terrain`` model instance) lie flat on their largest face, at seeded
-    positions within ``spread`` of each foothold and seeded yaws, on the
-    surface below them, not overlapping; so they are at rest before a foot
-    lands.  With hydroelastic contact each stone is a stiff
-    compliant-hydroelastic box, so stone-ground, stone-sole and
-    stone-stone contacts are pressure patches (a rigid stone on rigid
-    ground would be one rocking point); with point contact each stone
-    also carries four spheres at its bottom corners, so it rests on four
-    points.  Fixed Gravel stones that would overlap a loose stone are
-    left out.
+    ``terrain`` model instance) are ellipsoids whose diameters are three
+    seeded edges, the smallest vertical; each rests on its bottom pole (a
+    stable equilibrium) on the surface below it, at seeded positions
+    within ``spread`` of each foothold and seeded yaws, not overlapping;
+    so they are at rest before a foot lands.  Being round, a stone that a
+    sole lands on off-centre rolls and tips, as gravel does (a flat box
+    pressed between sole and ground stays put by friction).  With
+    hydroelastic contact each stone is a stiff compliant-hydroelastic
+    ellipsoid, so stone-ground, stone-sole and stone-stone contacts are
+    pressure patches (rigid-vs-rigid would fall back to point contact);
+    with point contact it touches through one smooth point per pair,
+    which does not rock.  Fixed Gravel stones that would overlap a loose
+    stone, a plate or a pit edge are left out.
 
     Args:
         footholds_xy: Sole centres [m], world [[x, y], ...] where stones
@@ -272,7 +280,12 @@ class Grass:
     compliant-vs-compliant and acts in series, k = 1 / (1 / k_g + h_p /
     (2 E_p)), 0.3% below k_g.  A rigid sole then sinks s = p / k and has
     the tilt stiffness of a distributed ground, K = k b L^3 / 12 per sole
-    about its y axis (b = 0.14, L = 0.25 m; 100 N m/rad by default).  The
+    about its y axis (b = 0.14, L = 0.25 m; 109 N m/rad by default;
+    measured 94-99, since Drake applies each contact polygon's force at
+    its centroid).  This is soft: two soles give 218 N m/rad in pitch,
+    less than m g h = 530 N m/rad of THOR's CoM 0.9 m up, so a rigid
+    robot with locked ankles would tip over; sinkage beyond L^2 / (12 h)
+    = 5.8 mm always does this, and balance needs the ankles.  The
     box's mesh is Drake's coarse medial-axis box mesh (cheap: a free sole on
     it costs the same wall time per step as on rigid ground).  Its point
     material stays for contacts without hydroelastic geometry.
@@ -290,15 +303,18 @@ class Grass:
             damping ratio about 0.7 (linearised c = d m g).  Under
             hydroelastic contact the pair takes the grass's tau and,
             the grass being far softer, about its d: damping ratios 0.53
-            (SAP) and 0.93 (lagged) for the double-support mode.
+            (SAP) and 0.93 (lagged) for the double-support mode (pad and
+            layer in series, 42 kN/m for 60 kg).
         hydroelastic_modulus: E [Pa] of the compliant layer (hydroelastic
             contact only), 6e4: with ``layer_thickness`` 0.1 m,
             k_g = 6e5 Pa/m, so THOR on two soles (588 N on 0.07 m^2,
-            8.4 kPa) sinks 14 mm and on one sole 28 mm.  There is no
-            sinkage measured on THOR's grass; 1-2 cm is what a foot leaves
-            on lawn turf, the thatch and root layer being the compliance
-            (textbook subgrade moduli of soft soil are 10x stiffer), and
-            twice the point model's 7.4 mm.
+            8.4 kPa) sinks 14 mm and on one sole 28 mm.  The dissertation
+            gives no sinkage for THOR's grass, only that it "deflects
+            significantly under load" (Sec. 3.7.2); 1-2 cm is the print a
+            shoe leaves in lawn turf, whose thatch and root layer are the
+            compliance (0.6 MN/m^3, well below the subgrade moduli of bare
+            soils, several MN/m^3 for loose sand), and twice the point
+            model's 7.4 mm.
         layer_thickness: t [m] (hydroelastic contact only), 0.1: the depth
             at which the layer's pressure reaches E; the box is 2 t thick.
             Only E / t sets the stiffness; t must exceed the deepest
