@@ -769,6 +769,41 @@ def test_features_compose_with_grounds():
     assert zs[0] == pytest.approx(0.03, abs=1e-3)
 
 
+def test_overlapping_pits_floor_is_the_shallower():
+    """Two overlapping pits: where both are, the ball rests on the
+    shallower floor; elsewhere on each one's own floor."""
+    cfg = mut.Cement(features=[
+        mut.Pit(center_xy=[0.0, 0.0], size_xy=[0.4, 0.4], depth=0.03),
+        mut.Pit(center_xy=[0.3, 0.0], size_xy=[0.4, 0.4], depth=0.06)])
+    xys = [(-0.12, 0.0), (0.15, 0.0), (0.42, 0.0)]
+    zs, rig = _drop_balls(cfg, xys, r=0.03)
+    for z, h, xy in zip(zs, [-0.03, -0.03, -0.06], xys):
+        assert rig.info.height_at(*xy) == pytest.approx(h)
+        assert z == pytest.approx(h + 0.03, abs=1e-3), xy
+
+
+def test_fixed_gravel_stones_clear_features():
+    """Fixed Gravel stones are left out of a plate, a pit and the discs of
+    loose stones; the rest of the layout is the plain one."""
+    plain = mut.Gravel(num_pieces=400)
+    cfg = mut.Gravel(num_pieces=400, features=[
+        mut.Plate(center_xy=[0.5, 0.0]), mut.Pit(center_xy=[-0.5, 0.0]),
+        mut.LooseStones(footholds_xy=[[0.0, 0.3]])])
+    a = Rig(plain, lambda p: None, seed=3).info.gravel_pieces
+    b = Rig(cfg, lambda p: None, seed=3)
+    kept = b.info.gravel_pieces
+    assert 300 < len(kept) < len(a)
+    names = {p.name: p for p in a}
+    for p in kept:
+        assert p.X_WP.IsExactlyEqualTo(names[p.name].X_WP)
+        x, y = p.X_WP.translation()[:2]
+        for cx in (0.5, -0.5):
+            assert not (abs(x - cx) < 0.2 and abs(y) < 0.15), p.name
+        for q in b.info.free_pieces:
+            d = np.linalg.norm(q.X_WP.translation()[:2] - [x, y])
+            assert d > 0.5 * np.linalg.norm(q.size[:2]), p.name
+
+
 def test_pit_is_refused_where_impossible():
     for cfg in (mut.Slope(features=[mut.Pit()]),
                 mut.BalanceBoard(features=[mut.Pit()])):

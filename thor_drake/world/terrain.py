@@ -194,7 +194,7 @@ class LooseStones:
     pressure patches (rigid-vs-rigid would fall back to point contact);
     with point contact it touches through one smooth point per pair,
     which does not rock.  Fixed Gravel stones that would overlap a loose
-    stone, a plate or a pit edge are left out.
+    stone, a plate or a pit are left out.
 
     Args:
         footholds_xy: Sole centres [m], world [[x, y], ...] where stones
@@ -1464,10 +1464,6 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         for piece in info.gravel_pieces:
             if not _gravel_piece_clear(piece, info, plane):
                 continue
-            z = info.height_at(*piece.X_WP.translation()[:2])
-            piece.X_WP = RigidTransform(piece.X_WP.rotation(),
-                                        piece.X_WP.translation()
-                                        + [0.0, 0.0, z])
             b.box(piece.X_WP, piece.size, piece.name, _COLORS["stone"])
             piece.name = GEOMETRY_PREFIX + piece.name  # as registered
             kept.append(piece)
@@ -1538,7 +1534,9 @@ def _level_under(info, plane, pts) -> bool:
 
 
 def _gravel_piece_clear(piece, info, plane) -> bool:
-    """A fixed Gravel stone is kept unless it meets a feature."""
+    """A fixed Gravel stone is kept unless it meets a feature: a plate, a
+    pit (its disc is not all at the plain level) or a debris piece or
+    loose stone (their bounding discs overlap)."""
     x, y = piece.X_WP.translation()[:2]
     r = 0.5 * float(np.linalg.norm(piece.size))
     pts = [(x, y)] + [(x + r * math.cos(a), y + r * math.sin(a))
