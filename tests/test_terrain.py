@@ -568,9 +568,9 @@ def test_hydroelastic_grass_tilt_stiffness_is_winkler():
 def test_grass_ground_geometry_per_contact_model():
     """Point contact: the grass is today's HalfSpace with no hydroelastic
     properties (the layer fields change nothing: the standing proxy sinks
-    m g / (8 k)).  Hydroelastic: a compliant box 2 t thick, top at z = 0,
-    with modulus E."""
-    from pydrake.geometry import Box, HalfSpace
+    m g / (8 k)).  Hydroelastic: a compliant tetrahedral slab 2 t thick,
+    top at z = 0, with modulus E and a vertex layer at z = -t."""
+    from pydrake.geometry import HalfSpace, Mesh
 
     def ground(contact_model, cfg):
         rig = Rig(cfg, lambda p: None, contact_model=contact_model)
@@ -587,12 +587,18 @@ def test_grass_ground_geometry_per_contact_model():
     sink, _, _ = stand(cfg)
     assert sink == pytest.approx(
         ROBOT_MASS * G / (8 * mut.Grass().point_stiffness), rel=0.02)
-    shape, X, props = ground(HYDRO, mut.Grass())
-    assert isinstance(shape, Box)
-    assert shape.height() == pytest.approx(2 * mut.Grass().layer_thickness)
-    assert X.translation()[2] + 0.5 * shape.height() == pytest.approx(0.0)
+    cfg = mut.Grass(layer_thickness=0.12)
+    shape, X, props = ground(HYDRO, cfg)
+    assert isinstance(shape, Mesh)
+    assert X.IsExactlyEqualTo(RigidTransform())
     assert props.GetProperty("hydroelastic", "hydroelastic_modulus") == \
-        mut.Grass().hydroelastic_modulus
+        cfg.hydroelastic_modulus
+    text = shape.source().in_memory().mesh_file.contents().decode()
+    n = int(text.split("POINTS ")[1].split()[0])
+    rows = text.split("double\n")[1].split("\n")[:n]
+    pts = np.array([[float(v) for v in r.split()] for r in rows])
+    assert sorted(set(pts[:, 2])) == pytest.approx([-0.24, -0.12, 0.0])
+    assert pts[:, :2].min() == -10.0 and pts[:, :2].max() == 10.0
 
 
 # --------------------------------------------------------------------------

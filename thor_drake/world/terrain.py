@@ -52,6 +52,7 @@ Randomness
 
 
 import dataclasses
+import functools
 import math
 import typing
 from dataclasses import dataclass, field
@@ -270,25 +271,24 @@ class Grass:
     (``point_stiffness``, 1e4 N/m per sphere) is the compliance.
 
     Hydroelastic contact: the ground is a distributed compliant layer, a
-    20 x 20 m compliant-hydroelastic box of thickness 2 t
-    (t = ``layer_thickness``) whose top face is z = 0.  Drake's compliant
-    box pressure rises linearly from 0 at its surface to E
-    (``hydroelastic_modulus``) at its medial surface, t deep, so over the
-    whole walking area (farther than t from the box's edges) it is a
-    Winkler foundation of stiffness per area k_g = E / t: p = k_g s at
+    20 x 20 m compliant-hydroelastic tetrahedral slab of thickness 2 t
+    (t = ``layer_thickness``) whose top face is z = 0
+    (:func:`grass_layer_vtk`).  Drake gives it a pressure rising linearly
+    from 0 at its surface to E (``hydroelastic_modulus``) at depth t, so
+    over the whole walking area (farther than t from the slab's edges) it
+    is a Winkler foundation of stiffness per area k_g = E / t: p = k_g s at
     sinkage s.  The compliant sole pad (2 E_p / h_p = 2e8 Pa/m) touches it
     compliant-vs-compliant and acts in series, k = 1 / (1 / k_g + h_p /
     (2 E_p)), 0.3% below k_g.  A rigid sole then sinks s = p / k and has
     the tilt stiffness of a distributed ground, K = k b L^3 / 12 per sole
     about its y axis (b = 0.14, L = 0.25 m; 109 N m/rad by default;
-    measured 94-99, since Drake applies each contact polygon's force at
-    its centroid).  This is soft: two soles give 218 N m/rad in pitch,
-    less than m g h = 530 N m/rad of THOR's CoM 0.9 m up, so a rigid
-    robot with locked ankles would tip over; sinkage beyond L^2 / (12 h)
-    = 5.8 mm always does this, and balance needs the ankles.  The
-    box's mesh is Drake's coarse medial-axis box mesh (cheap: a free sole on
-    it costs the same wall time per step as on rigid ground).  Its point
-    material stays for contacts without hydroelastic geometry.
+    0.82-1.09 of it measured, see docs/terrain.md).  This is soft: two
+    soles give 218 N m/rad in pitch, less than m g h = 530 N m/rad of
+    THOR's CoM 0.9 m up, so a robot with stiff ankles tips over; sinkage
+    beyond L^2 / (12 h) = 5.8 mm always does this, and balance needs the
+    ankles.  Cost: building the layer takes about 1.3 s, and two soles on
+    it about 1.7 ms of wall time per 1 ms step (0.3 ms on rigid ground).
+    The point material stays for contacts without hydroelastic geometry.
 
     Args:
         friction: Coulomb coefficient [-] (shoe on dry turf, 0.6).
@@ -1328,9 +1328,8 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         i = feats.index(pits[0])
         raise ThorInputError(
             f"{kind}.features[{i}]: a Pit is not possible on Grass with "
-            "hydroelastic contact (the compliant layer is one box: a hole "
-            "would need seams whose pressure drops to zero); use point "
-            "contact or another ground")
+            "hydroelastic contact (the compliant layer is one slab "
+            "without holes); use point contact or another ground")
     # Stiff features need a box ground: anchored boxes next to an
     # anchored HalfSpace segfault Drake 1.51.1 (see _Builder.ground).
     stiff_features = any(
@@ -1353,16 +1352,21 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
     plane = _flat(0.0)              # the surface without any feature
 
     if isinstance(config, Grass) and hydro:
-        gprops = make_proximity_properties(material)
-        from pydrake.geometry import AddCompliantHydroelasticProperties
+        from pydrake.common import MemoryFile
+        from pydrake.geometry import (AddCompliantHydroelasticProperties,
+                                      Box, InMemoryMesh, Mesh)
 
-        # The hint is unused by Drake's box mesh (medial-axis based).
+        gprops = make_proximity_properties(material)
+        # The hint is unused for a volume mesh given as a VTK file.
         AddCompliantHydroelasticProperties(
-            GROUND_BOX_SIZE[0], config.hydroelastic_modulus, gprops)
+            GRASS_MESH_SPACING, config.hydroelastic_modulus, gprops)
         t = config.layer_thickness
+        layer = Mesh(InMemoryMesh(mesh_file=MemoryFile(
+            grass_layer_vtk(t), ".vtk", "grass_layer")))
+        b.collision(RigidTransform(), layer, "ground", props=gprops)
         size = (GROUND_BOX_SIZE[0], GROUND_BOX_SIZE[1], 2 * t)
-        b.box(RigidTransform([0.0, 0.0, -t]), size, "ground",
-              _COLORS[kind], props=gprops)
+        b.visual(RigidTransform([0.0, 0.0, -t]), Box(*size),
+                 "ground_visual", _COLORS[kind])
     elif isinstance(config, (Cement, Grass)):
         if stiff_features:
             b.ground_with_pits(_COLORS[kind], pits)
@@ -1469,6 +1473,74 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
             kept.append(piece)
         info.gravel_pieces = kept
     return info
+
+
+#: Grid spacing [m] of the grass layer's tetrahedral mesh in its fine
+#: region: a 0.25 x 0.14 m sole meets a few cells, so each contact polygon
+#: is small enough that Drake's one-point-per-polygon force keeps the tilt
+#: stiffness at 0.88-0.92 of Winkler's (static); 0.1 m gives 0.95-0.98 at
+#: twice the contact cost per step, Drake's box mesh 0.79.
+GRASS_MESH_SPACING = 0.25
+#: The fine region [m], ((x_min, x_max), (y_min, y_max)): the walking area
+#: of the shipped scenarios with metres to spare.  Outside it, up to the
+#: layer's edges at +-10 m, 5 cells per side (still linear in depth, with
+#: a coarser tilt quadrature).
+GRASS_FINE_REGION = ((-3.0, 7.0), (-3.0, 3.0))
+
+
+def _grid_axis(lo, hi, fine_lo, fine_hi, h, coarse=5):
+    n = max(1, int(round((fine_hi - fine_lo) / h)))
+    return np.concatenate([np.linspace(lo, fine_lo, coarse + 1)[:-1],
+                           np.linspace(fine_lo, fine_hi, n + 1),
+                           np.linspace(fine_hi, hi, coarse + 1)[1:]])
+
+
+@functools.lru_cache(maxsize=8)
+def grass_layer_vtk(thickness: float) -> str:
+    """The grass layer as a VTK tetrahedral mesh (legacy ASCII): the slab
+    |x|, |y| <= GROUND_HALF_EXTENT, -2 thickness <= z <= 0, on a tensor grid
+    (GRASS_MESH_SPACING in GRASS_FINE_REGION) with vertex layers at
+    z = 0, -thickness, -2 thickness; each hexahedron is split into 6 tets
+    about its main diagonal (conforming across cells).
+
+    Drake gives a compliant volume mesh the pressure E d / d_max, d the
+    vertex's distance to the boundary: 0 on the top and bottom faces, E on
+    the middle layer, so p = E s / thickness at depth s.
+    """
+    e = GROUND_HALF_EXTENT
+    (x0, x1), (y0, y1) = GRASS_FINE_REGION
+    xs = _grid_axis(-e, e, x0, x1, GRASS_MESH_SPACING)
+    ys = _grid_axis(-e, e, y0, y1, GRASS_MESH_SPACING)
+    zs = np.array([-2.0 * thickness, -thickness, 0.0])
+    nx, ny, nz = len(xs), len(ys), len(zs)
+    X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
+    pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    i, j, k = (a.ravel() for a in np.meshgrid(
+        np.arange(nx - 1), np.arange(ny - 1), np.arange(nz - 1),
+        indexing="ij"))
+
+    def vid(di, dj, dk):
+        return ((i + di) * ny + (j + dj)) * nz + (k + dk)
+
+    v = [vid(*c) for c in ((0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0),
+                           (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1))]
+    tets = np.concatenate([
+        np.stack([v[0], v[a], v[b], v[6]], axis=1)
+        for a, b in ((1, 2), (2, 3), (3, 7), (7, 4), (4, 5), (5, 1))])
+    p = pts[tets]
+    vol = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0],
+                                         p[:, 2] - p[:, 0]),
+                    p[:, 3] - p[:, 0])
+    neg = vol < 0
+    tets[neg] = tets[neg][:, [0, 2, 1, 3]]  # positive volume
+    lines = ["# vtk DataFile Version 3.0", "grass layer", "ASCII",
+             "DATASET UNSTRUCTURED_GRID", f"POINTS {len(pts)} double"]
+    lines += [f"{a:.9g} {b:.9g} {c:.9g}" for a, b, c in pts]
+    lines.append(f"CELLS {len(tets)} {5 * len(tets)}")
+    lines += [f"4 {a} {b} {c} {d}" for a, b, c, d in tets]
+    lines.append(f"CELL_TYPES {len(tets)}")
+    lines += ["10"] * len(tets)
+    return "\n".join(lines) + "\n"
 
 
 def _nominal_xy(config):
