@@ -697,6 +697,12 @@ def test_loose_stones_take_footholds_from_add_terrain():
     with pytest.raises(ThorInputError,
                        match=r"Cement.features\[0\].footholds_xy is empty"):
         Rig(cfg, lambda p: None)
+    builder = DiagramBuilder()
+    plant, sg = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3),
+                                  builder)
+    with pytest.raises(ThorInputError,
+                       match=r"^terrain.features\[0\].footholds_xy is empty"):
+        mut.add_terrain(plant, sg, cfg, prefix="terrain")
 
 
 # --------------------------------------------------------------------------

@@ -607,7 +607,8 @@ def make_station(scenario):
                            scenario.plant.sole)
     terrain = add_terrain(plant, scene_graph, scenario.terrain,
                           random_seed=scenario.random_seed, foot=foot,
-                          contact_model=scenario.plant.contact_model)
+                          contact_model=scenario.plant.contact_model,
+                          prefix="terrain")
     model.filter_self_collisions(plant, scene_graph, robot)
     plant.Finalize()
     jm = model.JointMap.make(plant, model_instance=robot)

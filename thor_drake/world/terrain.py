@@ -1278,7 +1278,7 @@ def _gravel_layout(config: Gravel, random_seed: int) -> list[GravelPiece]:
 def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
                 foot: FootMaterial | None = None,
                 contact_model: str = "point",
-                footholds=None) -> TerrainInfo:
+                footholds=None, prefix: str | None = None) -> TerrainInfo:
     """Registers ``config``'s terrain on ``plant`` (before Finalize).
 
     Args:
@@ -1301,6 +1301,8 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         footholds: Sole centres [m], ``[(x, y), ...]``, of a walking plan:
             where a :class:`LooseStones` feature with no ``footholds_xy``
             puts its stones.  Ignored otherwise.
+        prefix: The key the config is named under in error messages (the
+            station passes ``"terrain"``); default the class name.
 
     Returns:
         A :class:`TerrainInfo`.
@@ -1313,10 +1315,11 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
                                         RevoluteSpring, SpatialInertia)
 
     del scene_graph  # geometry is registered through the plant.
-    validate_terrain(config)
+    validate_terrain(config, prefix)
     if plant.is_finalized():
         raise RuntimeError("add_terrain must be called before Finalize()")
     kind = type(config).__name__
+    key = prefix or kind
     if contact_model not in CONTACT_MODELS:
         raise ThorInputError(
             f"contact_model must be one of {CONTACT_MODELS}, got "
@@ -1327,7 +1330,7 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
     if hydro and isinstance(config, Grass) and pits:
         i = feats.index(pits[0])
         raise ThorInputError(
-            f"{kind}.features[{i}]: a Pit is not possible on Grass with "
+            f"{key}.features[{i}]: a Pit is not possible on Grass with "
             "hydroelastic contact (the compliant layer is one slab "
             "without holes); use point contact or another ground")
     # Stiff features need a box ground: anchored boxes next to an
@@ -1460,8 +1463,8 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
     info.nominal_height = info.height_at(*_nominal_xy(config))
 
     # Pieces lying on the surface: debris and loose stones.
-    _add_pieces(plant, b, config, info, plane, hydro, material,
-                random_seed, footholds)
+    _add_pieces(plant, b, config, info, plane, hydro, key, random_seed,
+                footholds)
     if isinstance(config, Gravel):
         info.gravel_pieces = _gravel_layout(config, random_seed)
         kept = []
@@ -1652,14 +1655,13 @@ def _piece_props(hydro, friction, modulus, size):
     return props
 
 
-def _add_pieces(plant, b, config, info, plane, hydro, material,
-                random_seed, footholds):
+def _add_pieces(plant, b, config, info, plane, hydro, key, random_seed,
+                footholds):
     """Seeded debris and loose stones, lying flat, not overlapping."""
     from pydrake.geometry import Box, Ellipsoid, Sphere
     from pydrake.math import RigidTransform
     from pydrake.multibody.tree import SpatialInertia
 
-    kind = type(config).__name__
     R_WS = slope_rotation(config) if isinstance(config, Slope) else None
     placed = []          # (xy, radius)
     n_free = 0
@@ -1667,7 +1669,7 @@ def _add_pieces(plant, b, config, info, plane, hydro, material,
     for i, f in enumerate(config.features):
         if not isinstance(f, (Debris, LooseStones)):
             continue
-        q = f"{kind}.features[{i}]"
+        q = f"{key}.features[{i}]"
         rng = np.random.default_rng([random_seed, i + 1])
         if isinstance(f, Debris):
             spots = [(f.center_xy, f.size_xy, f.count, "box")]
@@ -1725,7 +1727,7 @@ def _add_pieces(plant, b, config, info, plane, hydro, material,
                 n_free += 1
                 if n_free > MAX_FREE_PIECES:
                     raise ThorInputError(
-                        f"{kind}.features: at most {MAX_FREE_PIECES} free "
+                        f"{key}.features: at most {MAX_FREE_PIECES} free "
                         "pieces (loose stones and free debris) in all")
                 stone = isinstance(f, LooseStones)
                 ls = f if stone else LooseStones()
