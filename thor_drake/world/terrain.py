@@ -823,7 +823,7 @@ MAX_TERRAIN_ITEMS = 100
 #: Most free bodies (loose stones plus free debris) on one terrain: each
 #: costs wall time every step.  Resting stones alone, wall time per
 #: simulated second: 30 stones 1.5 s (hydroelastic) / 0.6 s (point),
-#: 60 stones 6.2 s / 2.0 s, on top of the robot.
+#: 39 stones 2.3 s / 1.4 s, 60 stones 6.2 s / 2.0 s, on top of the robot.
 MAX_FREE_PIECES = 40
 #: Most features on one terrain (each pit adds ground boxes).
 MAX_FEATURES = 20
