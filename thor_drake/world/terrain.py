@@ -210,10 +210,9 @@ class LooseStones:
             in [size_min, size_max]; 2-5 cm: coarse gravel).
         size_max: Largest stone edge [m].
         density: [kg/m^3] (2600: granite; a 3.5 cm stone is 0.11 kg).
-        hydroelastic_modulus: Stone modulus [Pa] (1e8: its stiffness per
-            area E / (h / 2) >= 4e9 Pa/m is 20x the sole pad's, so the
-            stone barely deforms, and stays well inside what the 1 ms SAP
-            step resolves).
+        hydroelastic_modulus: Stone modulus [Pa] (5e8: its stiffness per
+            area E / (h / 2) >= 2e10 Pa/m is 20x the sole pad's 1e9, so
+            the stone barely deforms).
         friction: Coulomb coefficient [-] (stone on stone and rubber on
             stone, 0.6).
     """
@@ -224,7 +223,7 @@ class LooseStones:
     size_min: float = 0.02
     size_max: float = 0.05
     density: float = 2600.0
-    hydroelastic_modulus: float = 1.0e8
+    hydroelastic_modulus: float = 5.0e8
     friction: float = 0.6
 
 
@@ -277,17 +276,19 @@ class Grass:
     from 0 at its surface to E (``hydroelastic_modulus``) at depth t, so
     over the whole walking area (farther than t from the slab's edges) it
     is a Winkler foundation of stiffness per area k_g = E / t: p = k_g s at
-    sinkage s.  The compliant sole pad (2 E_p / h_p = 2e8 Pa/m) touches it
+    sinkage s.  The compliant sole pad (2 E_p / h_p = 1e9 Pa/m) touches it
     compliant-vs-compliant and acts in series, k = 1 / (1 / k_g + h_p /
-    (2 E_p)), 0.3% below k_g.  A rigid sole then sinks s = p / k and has
+    (2 E_p)), 0.06% below k_g.  A rigid sole then sinks s = p / k and has
     the tilt stiffness of a distributed ground, K = k b L^3 / 12 per sole
     about its y axis (b = 0.14, L = 0.25 m; 109 N m/rad by default;
-    0.82-1.09 of it measured, see docs/terrain.md).  This is soft: two
+    0.76-0.95 of it measured, see docs/terrain.md).  This is soft: two
     soles give 218 N m/rad in pitch, less than m g h = 530 N m/rad of
     THOR's CoM 0.9 m up, so a robot with stiff ankles tips over; sinkage
     beyond L^2 / (12 h) = 5.8 mm always does this, and balance needs the
-    ankles.  Cost: building the layer takes about 1.3 s, and two soles on
-    it about 1.7 ms of wall time per 1 ms step (0.3 ms on rigid ground).
+    ankles.  Cost: building the layer takes about 2 s, and two resting
+    soles on it 2.5 s of wall time per simulated second (0.55 s on rigid
+    ground, 1.2 s on Drake's coarser compliant box, whose tilt stiffness
+    fell to 0.65 of Winkler's).
     The point material stays for contacts without hydroelastic geometry.
 
     Args:
@@ -1500,8 +1501,8 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
 #: Grid spacing [m] of the grass layer's tetrahedral mesh in its fine
 #: region: a 0.25 x 0.14 m sole meets a few cells, so each contact polygon
 #: is small enough that Drake's one-point-per-polygon force keeps the tilt
-#: stiffness at 0.88-0.92 of Winkler's (static); 0.1 m gives 0.95-0.98 at
-#: twice the contact cost per step, Drake's box mesh 0.79.
+#: stiffness at 0.86-0.91 of Winkler's (static); 0.1 m gives 0.93-0.97 but
+#: takes 14 s to build; Drake's box mesh gives 0.79 (0.65-0.74 simulated).
 GRASS_MESH_SPACING = 0.25
 #: The fine region [m], ((x_min, x_max), (y_min, y_max)): the walking area
 #: of the shipped scenarios with metres to spare.  Outside it, up to the
@@ -1655,7 +1656,8 @@ PIECE_RELAXATION_TIME = 2.0e-3
 PIECE_HUNT_CROSSLEY_DISSIPATION = 10.0
 #: Mesh resolution hint of a compliant stone, over its smallest edge: 0.25
 #: makes its rounded bottom fine enough that a resting stone sinks 0.2 mm
-#: into rigid ground (hint = edge: 0.7 mm, a pointed bottom).
+#: into rigid ground (a 1e8 Pa stone; hint = edge: 0.7 mm, a pointed
+#: bottom).
 STONE_RESOLUTION_FRACTION = 0.25
 #: Tries per piece to find a seeded spot that overlaps nothing.
 _PLACEMENT_TRIES = 400
