@@ -137,14 +137,14 @@ class Debris:
     ``count`` pieces lie flat, at seeded positions and yaws inside the
     region ``center_xy`` +- ``size_xy`` / 2, not overlapping each other,
     on the surface below them.  They are absent from any plan and from
-    ``height_at``.  Boards are boxes, stones ellipsoids (as in
-    :class:`LooseStones`).  Fixed pieces are stiff geometry on the world;
-    free pieces are bodies ``terrain_debris_NN`` of the ``terrain`` model
-    instance, with the contact material of :class:`LooseStones`' defaults
-    (under point contact a free board rests on four 2 mm spheres under
-    its corners, since a box on a plane gets one rocking contact point).
-    On BalanceBoard, keep fixed debris off the board: it does not move
-    with it.
+    ``height_at``.  Boards are boxes; free stones are ellipsoids (as in
+    :class:`LooseStones`), fixed ones boxes.  Fixed pieces are stiff
+    geometry on the world; free pieces are bodies ``terrain_debris_NN`` of
+    the ``terrain`` model instance, with the contact material of
+    :class:`LooseStones`' defaults (under point contact a free board rests
+    on four 2 mm spheres under its corners, since a box on a plane gets
+    one rocking contact point).  On BalanceBoard, keep fixed debris off
+    the board: it does not move with it.
 
     Args:
         center_xy: Region centre [m], world x, y.
