@@ -217,20 +217,24 @@ def test_plate_and_pit_absent_from_the_plan(tmp_path):
     goes on to its final stance."""
     feet = [("left", 0.175, 0.095), ("right", 0.35, -0.095),
             ("left", 0.525, 0.095), ("right", 0.70, -0.095),
-            ("left", 0.70, 0.095)]
+            ("left", 0.875, 0.095), ("right", 0.875, -0.095)]
     plan = tmp_path / "plate_pit.yaml"
     plan.write_text(PLATE_PIT_PLAN + "".join(
         _STEP.format(foot=f, x=x, y=y) for f, x, y in feet))
+    # Each 0.35 x 0.18 m, centred under its sole (the sole centre is
+    # 3.5 cm ahead of the foothold): 5 cm of margin fore and aft, 2 cm
+    # each side, and every other sole of the plan stays clear of both
+    # (a sole half over the pit's rim tips into it, as it should).
     terrain = ("terrain=!Cement {features: ["
-               "!Plate {center_xy: [0.35, -0.095], size_xy: [0.4, 0.3], "
+               "!Plate {center_xy: [0.385, -0.095], size_xy: [0.35, 0.18], "
                "height: 0.03}, "
-               "!Pit {center_xy: [0.525, 0.095], size_xy: [0.4, 0.3], "
+               "!Pit {center_xy: [0.56, 0.095], size_xy: [0.35, 0.18], "
                "depth: 0.03}]}")
     s = load_scenario(WALK, overrides=[
         f"controller.behavior.plan={plan}", terrain])
-    m = run(scenario=s, duration=1.0 + 5 * 3.5 + 2.5).metrics
+    m = run(scenario=s, duration=1.0 + 6 * 3.5 + 2.0).metrics
     assert not m["fell"], m["fell_reason"]
-    assert m["steps_completed"] == 5, m["steps"]
+    assert m["steps_completed"] == 6, m["steps"]
     assert m["walk_mode_final"] == "final"
     assert m["touchdowns_before_contact"] == 0
     assert m["touchdown_latency_ms_max"] <= 60.0
