@@ -253,3 +253,26 @@ def test_plate_and_pit_absent_from_the_plan(tmp_path):
     assert m["steps"][3]["planned_touchdown_s"] == pytest.approx(
         pit["touchdown_s"] + 3.5, abs=0.02)
     assert m["final_position_error_m"] < 0.05
+
+
+def test_loose_stones_follow_the_walking_plan():
+    """``!LooseStones`` without ``footholds_xy`` on a walking scenario lies
+    under the plan's footholds: one stone per foothold, each within the
+    feature's ``spread`` of a sole centre the plan steps onto."""
+    import numpy as np
+
+    from thor_drake.builder import build_diagram
+    from thor_drake.control.step import plan_sole_centers
+
+    s = load_scenario(WALK, overrides=[
+        "terrain=!Cement {features: [!LooseStones {per_foothold: 1}]}"])
+    centers = np.array(plan_sole_centers(s.controller.behavior))
+    assert centers.shape == (9, 2)
+    # The plan's footholds are sole frames; the centres are 3.5 cm ahead.
+    assert centers[0] == pytest.approx([0.175 + 0.035, 0.095])
+    stones = build_diagram(s).info.terrain.free_pieces
+    assert len(stones) == 9
+    spread = s.terrain.features[0].spread
+    for st in stones:
+        d = np.linalg.norm(centers - st.X_WP.translation()[0:2], axis=1)
+        assert d.min() <= spread + 1e-9

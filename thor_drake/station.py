@@ -571,6 +571,17 @@ def _add_rating_monitor(b, plant, jm, act, period):
     return monitor
 
 
+def _walk_footholds(scenario):
+    """Sole centres of a walking scenario's plan (for terrain features
+    placed under the footholds, e.g. loose stones), or None."""
+    from thor_drake.control.step import Walk, plan_sole_centers
+
+    behavior = getattr(scenario.controller, "behavior", None)
+    if isinstance(behavior, Walk) and behavior.plan:
+        return plan_sole_centers(behavior)
+    return None
+
+
 def make_station(scenario):
     """Builds the station diagram for ``scenario``.
 
@@ -608,6 +619,7 @@ def make_station(scenario):
     terrain = add_terrain(plant, scene_graph, scenario.terrain,
                           random_seed=scenario.random_seed, foot=foot,
                           contact_model=scenario.plant.contact_model,
+                          footholds=_walk_footholds(scenario),
                           prefix="terrain")
     model.filter_self_collisions(plant, scene_graph, robot)
     plant.Finalize()

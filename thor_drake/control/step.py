@@ -176,6 +176,19 @@ def load_walk_plan(w: Walk) -> FootstepPlan:
     return FootstepPlan.load(Path(w.plan))
 
 
+def plan_sole_centers(w: Walk) -> list:
+    """World (x, y) of the sole centre at every foothold the plan steps
+    onto (not its initial stance): where terrain features such as loose
+    stones go "under the footholds of the walking path"."""
+    out = []
+    for step in load_walk_plan(w).steps:
+        x, y, _, yaw = (float(v) for v in step.pose)
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        cx, cy = model.SOLE_CENTER_XY
+        out.append((x + c * cx - s_ * cy, y + s_ * cx + c * cy))
+    return out
+
+
 def _rz(yaw):
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
