@@ -571,6 +571,45 @@ def _add_rating_monitor(b, plant, jm, act, period):
     return monitor
 
 
+def add_world_plant(b, scenario, *, pd_gains=None):
+    """THOR and its terrain in a finalized plant added to builder ``b``.
+
+    The plant settings (time step, contact model, discrete approximation),
+    the sole contact and the terrain all come from ``scenario``; the
+    station and the bare-plant benchmark (``thor-drake bench sim``) share
+    this recipe, so both simulate the same plant.
+
+    Args:
+        pd_gains: optional {joint name: (kp, kd)} for the plant's own PD
+            actuators (see :func:`thor_drake.model.add_thor`).
+
+    Returns:
+        (plant, scene_graph, robot model instance, terrain).
+    """
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
+        time_step=scenario.plant.time_step,
+        contact_model=scenario.plant.contact_model,
+        discrete_contact_approximation=(
+            scenario.plant.discrete_contact_approximation),
+        # Output ports from the current state, not sampled at the last step:
+        # the SEA bank's spring torque is a direct function of the joint
+        # angles, and sampled outputs pump energy into the stiff ankle modes
+        # (docs/sea.md).
+        use_sampled_output_ports=False), b)
+    plant.set_name("plant")
+    robot = model.add_thor(plant, "sim", pd_gains=pd_gains)
+    foot = FootMaterial()
+    model.set_sole_contact(plant, scene_graph, robot,
+                           scenario.plant.contact_model, foot,
+                           scenario.plant.sole)
+    terrain = add_terrain(plant, scene_graph, scenario.terrain,
+                          random_seed=scenario.random_seed, foot=foot,
+                          contact_model=scenario.plant.contact_model)
+    model.filter_self_collisions(plant, scene_graph, robot)
+    plant.Finalize()
+    return plant, scene_graph, robot, terrain
+
+
 def make_station(scenario):
     """Builds the station diagram for ``scenario``.
 
@@ -584,32 +623,13 @@ def make_station(scenario):
 
     sea = isinstance(scenario.actuation, SeaActuation)
     b = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
-        time_step=scenario.plant.time_step,
-        contact_model=scenario.plant.contact_model,
-        discrete_contact_approximation=(
-            scenario.plant.discrete_contact_approximation),
-        # Output ports from the current state, not sampled at the last step:
-        # the SEA bank's spring torque is a direct function of the joint
-        # angles, and sampled outputs pump energy into the stiff ankle modes
-        # (docs/sea.md).
-        use_sampled_output_ports=False), b)
-    plant.set_name("plant")
     pd_gains = None
     if sea:
         a = scenario.actuation
         pd_gains = {j: (a.servo_stiffness, a.servo_damping)
                     for j in cv.UPPER_BODY_JOINTS}
-    robot = model.add_thor(plant, "sim", pd_gains=pd_gains)
-    foot = FootMaterial()
-    model.set_sole_contact(plant, scene_graph, robot,
-                           scenario.plant.contact_model, foot,
-                           scenario.plant.sole)
-    terrain = add_terrain(plant, scene_graph, scenario.terrain,
-                          random_seed=scenario.random_seed, foot=foot,
-                          contact_model=scenario.plant.contact_model)
-    model.filter_self_collisions(plant, scene_graph, robot)
-    plant.Finalize()
+    plant, scene_graph, robot, terrain = add_world_plant(
+        b, scenario, pd_gains=pd_gains)
     jm = model.JointMap.make(plant, model_instance=robot)
     if sea:
         # Every random element follows the scenario's seed: the load-cell
