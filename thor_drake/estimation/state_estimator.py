@@ -135,9 +135,16 @@ def pelvis_velocity_from_contacts(w_world, p_rel, R_WP, J_P, qdot):
     v_P = mean_c (-w x r_c - R_WP J_c qdot), r_c = p_c - p_P (world axes),
     J_c the (3 per point) joint Jacobian of the points in the pelvis
     frame."""
+    # R_WP applied per point: (J_P qdot) as (n, 3) rows times R_WP^T (the
+    # block-diagonal kron(I_n, R_WP) without its zero blocks).
+    vc = (J_P @ qdot).reshape(-1, 3) @ R_WP.T
+    wx, wy, wz = w_world
+    px, py, pz = p_rel[:, 0], p_rel[:, 1], p_rel[:, 2]
     n = len(p_rel)
-    vc = (np.kron(np.eye(n), R_WP) @ J_P @ qdot).reshape(-1, 3)
-    return np.mean(-np.cross(w_world, p_rel) - vc, axis=0)
+    # mean_c (-w x r_c - vc_c), the cross product written out.
+    return np.array([(wz * py - wy * pz - vc[:, 0]).sum(),
+                     (wx * pz - wz * px - vc[:, 1]).sum(),
+                     (wy * px - wx * py - vc[:, 2]).sum()]) / n
 
 
 def kalman_step(v_prev, u, y, dt, K):
@@ -147,13 +154,16 @@ def kalman_step(v_prev, u, y, dt, K):
     return v_minus + K * (y - (v_minus + 0.5 * dt * u))
 
 
+_I3 = np.eye(3)
+
+
 def _exp_so3(w):
-    th = float(np.linalg.norm(w))
-    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]],
-                  [-w[1], w[0], 0.0]])
+    wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
+    th = math.sqrt(wx * wx + wy * wy + wz * wz)
+    K = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
     if th < 1e-12:
-        return np.eye(3) + K
-    return (np.eye(3) + math.sin(th) / th * K
+        return _I3 + K
+    return (_I3 + math.sin(th) / th * K
             + (1 - math.cos(th)) / th ** 2 * K @ K)
 
 
@@ -170,7 +180,9 @@ def attitude_filter_step(R_prev, w_world, R_meas, dt, alpha):
 
 
 def quat_to_rot(q):
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    w, x, y, z = (float(c) for c in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -234,6 +246,15 @@ class StateEstimator(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort("state_estimated", self._x)
         self.K_joint, self.K_base = self._Kj, self._Kb
+        # Per-tick constants and buffers.
+        self._q_buf = np.zeros(nq)
+        self._q_buf[cm.base_q] = 1.0
+        self._alpha = 1.0 - math.exp(-2 * math.pi * config.attitude_filter_hz
+                                     * self._dt)
+        self._ports = [self._inputs[n] for n in (
+            "joint_position_measured", "joint_velocity_estimated",
+            "imu_orientation", "imu_angular_velocity", "support_state",
+            "qdd_optimized")]
 
     def _corners_in_pelvis(self, q_joints):
         """(8, 3) contact corners in the pelvis frame, and the (24, 30)
@@ -241,42 +262,41 @@ class StateEstimator(LeafSystem):
         from pydrake.multibody.tree import JacobianWrtVariable
 
         p, ctx, cm = self._plant, self._ctx, self._cm
-        q = np.zeros(self._nq)
-        q[cm.base_q] = 1.0
+        q = self._q_buf              # base at the identity, set once
         q[cm.qi] = q_joints
         p.SetPositions(ctx, q)
-        pts, J = [], []
+        pts = np.empty((8, 3))
+        J = np.empty((24, len(cm.vi)))
+        W = p.world_frame()
         for k in range(2):
             fb = cm.sole_body[k]
             X = fb.CalcPoseInWorld(ctx)
-            pts.append((X.rotation().matrix() @ self._corners).T
-                       + X.translation())
-            J.append(p.CalcJacobianTranslationalVelocity(
-                ctx, JacobianWrtVariable.kV, fb, self._corners,
-                p.world_frame(), p.world_frame())[:, cm.vi])
-        return np.vstack(pts), np.vstack(J)
+            pts[4 * k:4 * k + 4] = (X.rotation().matrix() @ self._corners).T \
+                + X.translation()
+            J[12 * k:12 * k + 12] = p.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, fb, self._corners, W,
+                W)[:, cm.vi]
+        return pts, J
 
     def _update(self, context, ds):
         cfg, cm = self._cfg, self._cm
-        ev = {k: p.Eval(context) for k, p in self._inputs.items()}
+        qj, vj_meas, imu_q, imu_w, support, u = (
+            p.Eval(context) for p in self._ports)
         x_prev = context.get_discrete_state(self._x).get_value()
         anchors = context.get_discrete_state(
             self._anchors).get_value().reshape(8, 3).copy()
         flags = context.get_discrete_state(self._flags).get_value().copy()
-        qj = ev["joint_position_measured"]
-        R_ahrs = quat_to_rot(ev["imu_orientation"]) @ self._R_PA.T
-        w_gyro = R_ahrs @ (self._R_PA @ ev["imu_angular_velocity"])
+        R_ahrs = quat_to_rot(imu_q) @ self._R_PA.T
+        w_gyro = R_ahrs @ (self._R_PA @ imu_w)
         if flags[0] == 0.0 or not cfg.attitude_filter_hz > 0:
             R_WP = R_ahrs
         else:
             R_prev = quat_to_rot(x_prev[cm.base_q:cm.base_q + 4])
-            R_WP = attitude_filter_step(
-                R_prev, w_gyro, R_ahrs, self._dt,
-                1.0 - math.exp(-2 * math.pi * cfg.attitude_filter_hz
-                               * self._dt))
+            R_WP = attitude_filter_step(R_prev, w_gyro, R_ahrs, self._dt,
+                                        self._alpha)
         p_P, J_P = self._corners_in_pelvis(qj)   # pelvis frame
         p_rel = p_P @ R_WP.T                      # world axes, from pelvis
-        active = np.asarray(ev["support_state"]) > 0.0
+        active = support > 0.0
         if flags[0] == 0.0:
             # Start-up: soles level on the ground, pelvis above xy.
             soles = p_rel[active.repeat(4)] if active.any() else p_rel
@@ -294,7 +314,6 @@ class StateEstimator(LeafSystem):
         flags[1:] = active
         pelvis = self._pelvis_from_anchors(anchors, p_rel, active, pelvis)
         # Velocities (eqs. 3.28-3.29), process input = last QP qdd.
-        u = ev["qdd_optimized"]
         u = np.where(np.isfinite(u), u, 0.0)
         v_prev = x_prev[self._nq:]
         if not np.all(np.isfinite(v_prev)):
@@ -302,7 +321,7 @@ class StateEstimator(LeafSystem):
         dt = self._dt
         v = np.empty_like(v_prev)
         vj = kalman_step(v_prev[cm.vi], u[cm.vi],
-                         ev["joint_velocity_estimated"], dt, self._Kj)
+                         vj_meas, dt, self._Kj)
         v[cm.vi] = vj
         w_meas = w_gyro
         v[0:3] = kalman_step(v_prev[0:3], u[0:3], w_meas, dt, self._Kb)
@@ -331,10 +350,13 @@ class StateEstimator(LeafSystem):
     @staticmethod
     def _pelvis_from_anchors(anchors, p_rel, active, fallback):
         """Eq. 3.27 (translation): mean over active corners."""
-        idx = np.repeat(np.asarray(active, bool), 4)
-        if not idx.any():
+        a0, a1 = bool(active[0]), bool(active[1])
+        if a0 and a1:
+            return (anchors - p_rel).sum(axis=0) / 8
+        if not (a0 or a1):
             return np.asarray(fallback, float)
-        return np.mean(anchors[idx] - p_rel[idx], axis=0)
+        s = slice(0, 4) if a0 else slice(4, 8)
+        return (anchors[s] - p_rel[s]).sum(axis=0) / 4
 
 
 def _rot_to_quat(R):
