@@ -37,6 +37,7 @@ ports are for metrics, plots and tests only; controllers never read them.
 import contextlib
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -222,7 +223,7 @@ class StationSensors(LeafSystem):
         forces = self._reaction_port.Eval(context)
         for k, idx in enumerate(self._ft_index):
             F = forces[idx]  # F_CJc_Jc: on the sole, at the sensor frame
-            wrench = -np.concatenate([F.rotational(), F.translational()])
+            wrench = -F.get_coeffs()          # [torque; force]
             ds.set_value(self._ft[k], wrench + n[6 + 6 * k:12 + 6 * k])
 
 
@@ -244,11 +245,13 @@ def _quat_mul(a, b):
 
 
 def _small_quat(rotvec):
-    angle = np.linalg.norm(rotvec)
+    x, y, z = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
+    angle = math.sqrt(x * x + y * y + z * z)
     if angle < 1e-12:
         return np.array([1.0, 0, 0, 0])
-    axis = rotvec / angle
-    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+    s = math.sin(angle / 2)
+    return np.array([math.cos(angle / 2), s * (x / angle), s * (y / angle),
+                     s * (z / angle)])
 
 
 class PushForce(LeafSystem):
@@ -428,7 +431,16 @@ def _add_ideal_actuation(b, plant, robot, jm, cfg) -> _Actuation:
         num_velocities=plant.num_velocities(), period=1.0 / cfg.bus_rate_hz))
     imp.set_name("joint_impedance")
     b.Connect(plant.get_state_output_port(), imp.GetInputPort("plant_state"))
-    b.Connect(imp.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    # The held torques into the actuator vector through a C++ gain (the
+    # same map as the system's own "actuation" output, without a Python
+    # call per plant step).
+    from thor_drake.actuation.sea_chain import add_matrix
+
+    A = np.zeros((plant.num_actuators(), NUM))
+    A[jm.actuator_index, np.arange(NUM)] = 1.0
+    actuation = add_matrix(b, A, "actuation_map")
+    b.Connect(imp.GetOutputPort("joint_torque"), actuation.get_input_port())
+    b.Connect(actuation.get_output_port(), plant.get_actuation_input_port())
     # Hands: the plant's PD holds them at zero.
     b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(
         2 * plant.num_actuated_dofs(robot)))).get_output_port(),
