@@ -137,3 +137,18 @@ def test_bench_sim_bad_input(argv, key, capsys):
     assert code == cli.EXIT_INPUT_ERROR
     assert err.startswith("thor-drake: error: ") and key in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_bench_wbc_raw_quadprog_reference():
+    """bench wbc also reports quadprog.solve_qp alone on the prebuilt
+    arrays, and the tick's ratio to it (figures present and consistent;
+    no timing asserted)."""
+    from thor_drake.control.commands import run_bench_wbc
+
+    r = run_bench_wbc(solver="quadprog", ticks=12)
+    assert r["failures"] == 0
+    assert r["raw_quadprog_ms_median"] > 0
+    assert r["tick_ratio_to_raw_quadprog"] == pytest.approx(
+        r["tick_ms_median"] / r["raw_quadprog_ms_median"])
+    assert r["solve_ratio_to_raw_quadprog"] == pytest.approx(
+        r["solve_ms_median"] / r["raw_quadprog_ms_median"])

@@ -15,7 +15,10 @@ bench wbc
     In the same run the identical QPs (read back from the program) are
     solved with the ``quadprog`` package -- Goldfarb-Idnani, the QuadProg++
     algorithm of Sec. 3.4.5 -- and the ratio is reported; OSQP and
-    Clarabel also report their median iteration count.  Dissertation:
+    Clarabel also report their median iteration count.  A second reference
+    is ``quadprog.solve_qp`` alone on the prebuilt arrays of the same QPs
+    (``raw_quadprog_ms_*``, ``tick_ratio_to_raw_quadprog``): the floor of
+    a tick that solves with quadprog.  Dissertation:
     800 Hz (1.25 ms) on a quad-core i7; goal 2 kHz (0.5 ms).
     ``faster_than_800hz`` asks the p99 tick, not the median, to beat
     1.25 ms.
@@ -223,7 +226,9 @@ def _bench_wbc(args) -> int:
                 continue
             print(f"{s}: tick {r['tick_ms_median']:.3f} ms median, "
                   f"{r['tick_ms_p99']:.3f} p99; solve/quadprog = "
-                  f"{r['solve_ratio_to_quadprog']:.2f}")
+                  f"{r['solve_ratio_to_quadprog']:.2f}; tick/raw "
+                  f"quadprog.solve_qp = "
+                  f"{r['tick_ratio_to_raw_quadprog']:.2f}")
     return 0
 
 
@@ -260,6 +265,8 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
     from thor_drake.control.wbc import (ControllerModel, WbcConfig, WbcCore,
                                         DenseQuadprog)
 
+    import quadprog
+
     cm = ControllerModel()
     core = WbcCore(WbcConfig(solver=solver), cm)
     q_nom = model.nominal_joint_positions()
@@ -273,6 +280,7 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
     t_dyn, t_upd, t_solve, t_tick, t_qp, diffs, fails = ([], [], [], [],
                                                          [], [], 0)
     iters = []
+    t_raw = []
     for k, x in enumerate(states):
         refs = beh.references(0.0)
         refs.dcm = refs.dcm + 0.01 * np.array(
@@ -302,6 +310,17 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
         ok, z, _ = reference.solve(*m)
         t5 = time.perf_counter()
         t_qp.append(t5 - t4)
+        # Raw reference: quadprog.solve_qp alone on the prebuilt arrays of
+        # the same QP (G, a, C, b, meq as DenseQuadprog laid them out).
+        G, a = m[0].copy(), -m[1]
+        C, b, meq = reference._Ct.copy(), reference._b.copy(), \
+            reference._meq
+        t6 = time.perf_counter()
+        try:
+            quadprog.solve_qp(G, a, C, b, meq)
+        except ValueError:
+            pass
+        t_raw.append(time.perf_counter() - t6)
         if ok and sol.success:
             H, g = m[0], m[1]
             zz = np.concatenate([sol.qdd, sol.rho])
@@ -327,6 +346,12 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
     }
     res["solve_ratio_to_quadprog"] = res["solve_ms_median"] / \
         res["quadprog_solve_ms_median"]
+    res["raw_quadprog_ms_median"] = ms(t_raw, 50)
+    res["raw_quadprog_ms_p99"] = ms(t_raw, 99)
+    res["tick_ratio_to_raw_quadprog"] = res["tick_ms_median"] / \
+        res["raw_quadprog_ms_median"]
+    res["solve_ratio_to_raw_quadprog"] = res["solve_ms_median"] / \
+        res["raw_quadprog_ms_median"]
     res["tick_rate_hz_median"] = 1e3 / res["tick_ms_median"]
     res["tick_rate_hz_p99"] = 1e3 / res["tick_ms_p99"]
     res["faster_than_800hz"] = bool(res["tick_ms_p99"] < 1.25)
