@@ -321,6 +321,7 @@ class ContactMonitor(LeafSystem):
                       k for k, f in enumerate(cv.FEET)}
         pelvis = plant.GetBodyByName(cv.PELVIS_BODY)
         self._pelvis_z = pelvis.floating_positions_start() + 6
+        self._geometry_body = {}     # geometry id value -> body index
         self._contacts = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(_empty_contact_results()))
         self._state = self.DeclareVectorInputPort(
@@ -329,8 +330,14 @@ class ContactMonitor(LeafSystem):
                                      self._calc)
 
     def _body_of_geometry(self, gid):
-        return int(self._plant.GetBodyFromFrameId(
-            self._inspector.GetFrameId(gid)).index())
+        # Fixed once the plant is finalized: looked up once per geometry.
+        key = gid.get_value()
+        body = self._geometry_body.get(key)
+        if body is None:
+            body = int(self._plant.GetBodyFromFrameId(
+                self._inspector.GetFrameId(gid)).index())
+            self._geometry_body[key] = body
+        return body
 
     def _calc(self, context, output):
         results = self._contacts.Eval(context)
