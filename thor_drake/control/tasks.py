@@ -21,6 +21,7 @@ Vectors are world-frame; angular quantities use the axis-angle error
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,11 +73,12 @@ def joint_pd(q_r, qd_r, qdd_r, q, qd, k_q, b_q) -> np.ndarray:
 def rotation_error(R_r: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Axis-angle ``theta e_hat`` (world frame) with R_r = exp(.) R."""
     E = R_r @ R.T
-    c = 0.5 * (np.trace(E) - 1.0)
+    # Scalars (math, not numpy 0-d arrays): the same arithmetic, faster.
+    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = E.tolist()
+    c = 0.5 * (e00 + e11 + e22 - 1.0)
     c = min(max(c, -1.0), 1.0)
-    theta = float(np.arccos(c))
-    w = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0],
-                        E[1, 0] - E[0, 1]])
+    theta = math.acos(c)
+    w = 0.5 * np.array([e21 - e12, e02 - e20, e10 - e01])
     if theta < 1e-8:
         return w  # first order: sin(theta) ~ theta
     if np.pi - theta < 1e-6:
@@ -87,7 +89,7 @@ def rotation_error(R_r: np.ndarray, R: np.ndarray) -> np.ndarray:
         k = int(np.argmax(axis))
         axis = B[:, k] / max(axis[k], 1e-12)
         return theta * axis / np.linalg.norm(axis)
-    return theta / np.sin(theta) * w
+    return theta / math.sin(theta) * w
 
 
 def cartesian_pd(p_r, v_r, a_r, p, v, K, B, integral=None, K_i=None):
