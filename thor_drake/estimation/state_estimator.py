@@ -47,6 +47,7 @@ import dataclasses as dc
 import math
 
 import numpy as np
+from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from thor_drake import conventions as cv
@@ -247,6 +248,11 @@ class StateEstimator(LeafSystem):
         self.DeclareStateOutputPort("state_estimated", self._x)
         self.K_joint, self.K_base = self._Kj, self._Kb
         # Per-tick constants and buffers.
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        self._kV = JacobianWrtVariable.kV
+        self._W = cm.plant.world_frame()
+        self._corners = np.ascontiguousarray(SOLE_CORNERS)
         self._q_buf = np.zeros(nq)
         self._q_buf[cm.base_q] = 1.0
         self._alpha = 1.0 - math.exp(-2 * math.pi * config.attitude_filter_hz
@@ -259,23 +265,20 @@ class StateEstimator(LeafSystem):
     def _corners_in_pelvis(self, q_joints):
         """(8, 3) contact corners in the pelvis frame, and the (24, 30)
         corner Jacobian w.r.t. the joint velocities (pelvis frame)."""
-        from pydrake.multibody.tree import JacobianWrtVariable
-
         p, ctx, cm = self._plant, self._ctx, self._cm
         q = self._q_buf              # base at the identity, set once
         q[cm.qi] = q_joints
         p.SetPositions(ctx, q)
         pts = np.empty((8, 3))
         J = np.empty((24, len(cm.vi)))
-        W = p.world_frame()
+        W, kV, corners = self._W, self._kV, self._corners
         for k in range(2):
             fb = cm.sole_body[k]
             X = fb.CalcPoseInWorld(ctx)
-            pts[4 * k:4 * k + 4] = (X.rotation().matrix() @ self._corners).T \
+            pts[4 * k:4 * k + 4] = (X.rotation().matrix() @ corners).T \
                 + X.translation()
             J[12 * k:12 * k + 12] = p.CalcJacobianTranslationalVelocity(
-                ctx, JacobianWrtVariable.kV, fb, self._corners, W,
-                W)[:, cm.vi]
+                ctx, kV, fb, corners, W, W)[:, cm.vi]
         return pts, J
 
     def _update(self, context, ds):
@@ -361,8 +364,6 @@ class StateEstimator(LeafSystem):
 
 def _rot_to_quat(R):
     """Rotation matrix -> unit quaternion wxyz (w >= 0)."""
-    from pydrake.math import RotationMatrix
-
     q = RotationMatrix(R).ToQuaternion()
     out = np.array([q.w(), q.x(), q.y(), q.z()])
     return out if out[0] >= 0 else -out
