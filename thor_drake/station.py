@@ -37,6 +37,7 @@ ports are for metrics, plots and tests only; controllers never read them.
 import contextlib
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -222,7 +223,7 @@ class StationSensors(LeafSystem):
         forces = self._reaction_port.Eval(context)
         for k, idx in enumerate(self._ft_index):
             F = forces[idx]  # F_CJc_Jc: on the sole, at the sensor frame
-            wrench = -np.concatenate([F.rotational(), F.translational()])
+            wrench = -F.get_coeffs()          # [torque; force]
             ds.set_value(self._ft[k], wrench + n[6 + 6 * k:12 + 6 * k])
 
 
@@ -244,11 +245,13 @@ def _quat_mul(a, b):
 
 
 def _small_quat(rotvec):
-    angle = np.linalg.norm(rotvec)
+    x, y, z = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
+    angle = math.sqrt(x * x + y * y + z * z)
     if angle < 1e-12:
         return np.array([1.0, 0, 0, 0])
-    axis = rotvec / angle
-    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+    s = math.sin(angle / 2)
+    return np.array([math.cos(angle / 2), s * (x / angle), s * (y / angle),
+                     s * (z / angle)])
 
 
 class PushForce(LeafSystem):
@@ -318,6 +321,7 @@ class ContactMonitor(LeafSystem):
                       k for k, f in enumerate(cv.FEET)}
         pelvis = plant.GetBodyByName(cv.PELVIS_BODY)
         self._pelvis_z = pelvis.floating_positions_start() + 6
+        self._geometry_body = {}     # geometry id value -> body index
         self._contacts = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(_empty_contact_results()))
         self._state = self.DeclareVectorInputPort(
@@ -326,8 +330,14 @@ class ContactMonitor(LeafSystem):
                                      self._calc)
 
     def _body_of_geometry(self, gid):
-        return int(self._plant.GetBodyFromFrameId(
-            self._inspector.GetFrameId(gid)).index())
+        # Fixed once the plant is finalized: looked up once per geometry.
+        key = gid.get_value()
+        body = self._geometry_body.get(key)
+        if body is None:
+            body = int(self._plant.GetBodyFromFrameId(
+                self._inspector.GetFrameId(gid)).index())
+            self._geometry_body[key] = body
+        return body
 
     def _calc(self, context, output):
         results = self._contacts.Eval(context)
@@ -428,7 +438,16 @@ def _add_ideal_actuation(b, plant, robot, jm, cfg) -> _Actuation:
         num_velocities=plant.num_velocities(), period=1.0 / cfg.bus_rate_hz))
     imp.set_name("joint_impedance")
     b.Connect(plant.get_state_output_port(), imp.GetInputPort("plant_state"))
-    b.Connect(imp.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    # The held torques into the actuator vector through a C++ gain (the
+    # same map as the system's own "actuation" output, without a Python
+    # call per plant step).
+    from thor_drake.actuation.sea_chain import add_matrix
+
+    A = np.zeros((plant.num_actuators(), NUM))
+    A[jm.actuator_index, np.arange(NUM)] = 1.0
+    actuation = add_matrix(b, A, "actuation_map")
+    b.Connect(imp.GetOutputPort("joint_torque"), actuation.get_input_port())
+    b.Connect(actuation.get_output_port(), plant.get_actuation_input_port())
     # Hands: the plant's PD holds them at zero.
     b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(
         2 * plant.num_actuated_dofs(robot)))).get_output_port(),
@@ -582,6 +601,47 @@ def _walk_footholds(scenario):
     return None
 
 
+def add_world_plant(b, scenario, *, pd_gains=None):
+    """THOR and its terrain in a finalized plant added to builder ``b``.
+
+    The plant settings (time step, contact model, discrete approximation),
+    the sole contact and the terrain all come from ``scenario``; the
+    station and the bare-plant benchmark (``thor-drake bench sim``) share
+    this recipe, so both simulate the same plant.
+
+    Args:
+        pd_gains: optional {joint name: (kp, kd)} for the plant's own PD
+            actuators (see :func:`thor_drake.model.add_thor`).
+
+    Returns:
+        (plant, scene_graph, robot model instance, terrain).
+    """
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
+        time_step=scenario.plant.time_step,
+        contact_model=scenario.plant.contact_model,
+        discrete_contact_approximation=(
+            scenario.plant.discrete_contact_approximation),
+        # Output ports from the current state, not sampled at the last step:
+        # the SEA bank's spring torque is a direct function of the joint
+        # angles, and sampled outputs pump energy into the stiff ankle modes
+        # (docs/sea.md).
+        use_sampled_output_ports=False), b)
+    plant.set_name("plant")
+    robot = model.add_thor(plant, "sim", pd_gains=pd_gains)
+    foot = FootMaterial()
+    model.set_sole_contact(plant, scene_graph, robot,
+                           scenario.plant.contact_model, foot,
+                           scenario.plant.sole)
+    terrain = add_terrain(plant, scene_graph, scenario.terrain,
+                          random_seed=scenario.random_seed, foot=foot,
+                          contact_model=scenario.plant.contact_model,
+                          footholds=_walk_footholds(scenario),
+                          prefix="terrain")
+    model.filter_self_collisions(plant, scene_graph, robot)
+    plant.Finalize()
+    return plant, scene_graph, robot, terrain
+
+
 def make_station(scenario):
     """Builds the station diagram for ``scenario``.
 
@@ -595,34 +655,13 @@ def make_station(scenario):
 
     sea = isinstance(scenario.actuation, SeaActuation)
     b = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
-        time_step=scenario.plant.time_step,
-        contact_model=scenario.plant.contact_model,
-        discrete_contact_approximation=(
-            scenario.plant.discrete_contact_approximation),
-        # Output ports from the current state, not sampled at the last step:
-        # the SEA bank's spring torque is a direct function of the joint
-        # angles, and sampled outputs pump energy into the stiff ankle modes
-        # (docs/sea.md).
-        use_sampled_output_ports=False), b)
-    plant.set_name("plant")
     pd_gains = None
     if sea:
         a = scenario.actuation
         pd_gains = {j: (a.servo_stiffness, a.servo_damping)
                     for j in cv.UPPER_BODY_JOINTS}
-    robot = model.add_thor(plant, "sim", pd_gains=pd_gains)
-    foot = FootMaterial()
-    model.set_sole_contact(plant, scene_graph, robot,
-                           scenario.plant.contact_model, foot,
-                           scenario.plant.sole)
-    terrain = add_terrain(plant, scene_graph, scenario.terrain,
-                          random_seed=scenario.random_seed, foot=foot,
-                          contact_model=scenario.plant.contact_model,
-                          footholds=_walk_footholds(scenario),
-                          prefix="terrain")
-    model.filter_self_collisions(plant, scene_graph, robot)
-    plant.Finalize()
+    plant, scene_graph, robot, terrain = add_world_plant(
+        b, scenario, pd_gains=pd_gains)
     jm = model.JointMap.make(plant, model_instance=robot)
     if sea:
         # Every random element follows the scenario's seed: the load-cell
