@@ -276,3 +276,16 @@ def test_loose_stones_follow_the_walking_plan():
     for st in stones:
         d = np.linalg.norm(centers - st.X_WP.translation()[0:2], axis=1)
         assert d.min() <= spread + 1e-9
+
+
+@pytest.mark.parametrize("name", ["walk_gravel", "walk_grass", "walk_debris"])
+def test_terrain_walks_share_walk_cements_controller(name):
+    """The terrain walks run the cement walk's plan with the same
+    controller block (the controller knows nothing of the terrain) and
+    the same plant settings; only the terrain differs."""
+    cement = load_scenario(WALK)
+    other = load_scenario(ROOT / "diagrams" / f"{name}.yaml")
+    assert other.controller == cement.controller
+    assert other.plant == cement.plant
+    assert other.actuation == cement.actuation
+    assert other.terrain != cement.terrain

@@ -1,0 +1,29 @@
+# THOR walking the hardware gait of walk_cement.yaml on gravel (Sec. 3.7.2,
+# Fig. 3.8): the same plan and a controller block identical to
+# walk_cement.yaml's (the controller knows nothing of the terrain).  The
+# path from x = 0.17 m on is a patch of 2-5 cm stones fixed in random tilts
+# on the ground, with two loose stones by each foothold that shift
+# underfoot.  Stone layouts follow random_seed.
+simulation_duration: 35.0
+terrain: !Gravel
+  center_xy: [0.95, 0.0]
+  size_xy: [1.56, 0.8]
+  num_pieces: 500
+  features:
+    - !LooseStones {per_foothold: 2}
+# Each sole is a compliant pressure patch (docs/terrain.md).
+plant:
+  contact_model: hydroelastic_with_fallback
+initial:
+  crouch_rad: 0.54
+  drop_height_m: 0.005
+actuation: !IdealActuation
+  bus_rate_hz: 500.0
+controller: !WholeBodyQp
+  rate_hz: 150.0
+  solver: quadprog
+  behavior: !Walk
+    plan: plans/walk_cement.yaml
+    start_time_s: 1.0
+metrics:
+  settle_time_s: 1.0
