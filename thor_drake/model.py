@@ -291,6 +291,7 @@ def set_sole_contact(plant, scene_graph, model_instance, contact_model,
     x0 = SOLE_CORNERS[0].min()
     y0 = SOLE_CORNERS[1].min()
     z = -SOLE_DEPTH + 0.5 * sole.thickness
+    props = terrain.make_sole_properties(sole, foot)   # copied by Drake
     out = {}
     for f in cv.FEET:
         body = plant.GetBodyByName(cv.SOLE_BODIES[f], model_instance)
@@ -303,8 +304,7 @@ def set_sole_contact(plant, scene_graph, model_instance, contact_model,
                                        y0 + (j + 0.5) * ay, z])
                 out[f].append(plant.RegisterCollisionGeometry(
                     body, X_BP, Box(ax, ay, sole.thickness),
-                    f"{f}_sole_pad_{i}_{j}",
-                    terrain.make_sole_properties(sole, foot)))
+                    f"{f}_sole_pad_{i}_{j}", props))
     return out
 
 

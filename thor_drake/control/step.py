@@ -182,10 +182,9 @@ def plan_sole_centers(w: Walk) -> list:
     stones go "under the footholds of the walking path"."""
     out = []
     for step in load_walk_plan(w).steps:
-        x, y, _, yaw = (float(v) for v in step.pose)
-        c, s_ = math.cos(yaw), math.sin(yaw)
-        cx, cy = model.SOLE_CENTER_XY
-        out.append((x + c * cx - s_ * cy, y + s_ * cx + c * cy))
+        x, y, z, yaw = (float(v) for v in step.pose)
+        c = model.sole_center(_rz(yaw), np.array([x, y, z]))
+        out.append((float(c[0]), float(c[1])))
     return out
 
 

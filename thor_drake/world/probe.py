@@ -478,7 +478,7 @@ def probe_sole(scenario, x, y, yaw=0.0, load_n=300.0, *,
         int(h["weld"].index())]
     # F_CJc_Jc: the load's force on the sole at the sensor, sole frame;
     # negated it is the sensor wrench of the station.
-    sensor = -np.concatenate([F.rotational(), F.translational()])
+    sensor = -F.get_coeffs()          # [torque; force]
     ground = ground_wrench(sensor, *h["below"])
     rpy = RollPitchYaw(X_WS.rotation())
     center_W = X_WS.multiply(np.array([center_S[0], center_S[1],
