@@ -110,6 +110,12 @@ class Walk:
             force only from position error).
         swing_xy_fraction: the swing's horizontal motion and yaw finish at
             this fraction of the swing, so the foot comes down vertically.
+        swing_lift_fraction: 0 (the default): the swing's horizontal and
+            vertical motions overlap, the apex at mid-swing; > 0: the foot
+            first rises straight up to the apex over this fraction of the
+            swing, then moves horizontally at the apex height, then
+            descends (for terrain with edges: cinder blocks, steps).  Must
+            be below ``swing_xy_fraction`` by at least 0.1.
         touchdown_on_time_s: a touchdown within this of the planned time is
             on time; earlier is early, later is late (s).  The swing aims
             ``touchdown_depth_m`` below the foothold, so a foot on flat
@@ -131,6 +137,7 @@ class Walk:
     late_touchdown_limit_m: float = 0.05
     touchdown_depth_m: float = 0.005
     swing_xy_fraction: float = 0.8
+    swing_lift_fraction: float = 0.0
     touchdown_on_time_s: float = 0.1
     plan_match_tolerance_m: float = 0.03
     mpc_window_s: float = 0.5
@@ -166,6 +173,11 @@ def validate_walk(w: Walk) -> Walk:
             w.touchdown_min_swing_fraction)
     if not 0.1 <= w.swing_xy_fraction <= 1.0:
         bad("swing_xy_fraction", "in [0.1, 1]", w.swing_xy_fraction)
+    if not (math.isfinite(w.swing_lift_fraction)
+            and 0.0 <= w.swing_lift_fraction
+            <= w.swing_xy_fraction - 0.1):
+        bad("swing_lift_fraction", "in [0, swing_xy_fraction - 0.1]",
+            w.swing_lift_fraction)
     if w.preview_steps < 0:
         bad("preview_steps", ">= 0", w.preview_steps)
     load_walk_plan(w)      # a missing or invalid plan file fails here
@@ -477,7 +489,8 @@ class StepBehavior(LeafSystem):
             touchdown_speed=self._cfg.touchdown_speed_m_s,
             late_limit_m=self._cfg.late_touchdown_limit_m,
             xy_fraction=self._cfg.swing_xy_fraction,
-            depth_m=self._cfg.touchdown_depth_m)
+            depth_m=self._cfg.touchdown_depth_m,
+            lift_fraction=self._cfg.swing_lift_fraction)
         st.swing_foot = k
         st.td_count = 0
         st.base = np.zeros(6)

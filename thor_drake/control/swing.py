@@ -17,6 +17,16 @@ Swing trajectory (:class:`SwingTrajectory`), from lift-off pose ``p0`` at
   stops;
 * yaw: a minimum-jerk blend over the same horizontal window.
 
+With ``lift_fraction`` > 0 the swing lifts first (for terrain with edges,
+such as cinder blocks): a quintic straight up to the apex over the first
+``lift_fraction`` of the swing, then the horizontal motion and yaw at the
+apex height (minimum jerk, ending at ``xy_fraction``), then the quintic
+descent onto the foothold over the rest.  The sole is at the apex height,
+``apex_m`` above the higher foothold, whenever it moves horizontally, so it
+clears every edge no higher than the higher foothold by ``apex_m``; while
+it rises and descends it is straight above its lift-off pose or its
+foothold.
+
 Touchdown detection (:class:`TouchdownDetector`), from the swing sole's F/T
 wrench as the bus delivers it, less its value in the air (the sole's own
 weight below the sensor, about -6 N on THOR): contact when, after
@@ -83,6 +93,11 @@ class SwingTrajectory:
         depth_m: the descent aims this far below the foothold at t1, so
             that the foot meets the ground shortly before t1 and is pressed
             into it by t1 (m).
+        lift_fraction: 0: the horizontal and vertical motions overlap (the
+            apex at mid-swing); > 0: the foot rises straight up to the apex
+            over this first fraction of the swing, moves horizontally at
+            the apex height until ``xy_fraction``, then descends (must be
+            below ``xy_fraction``).
     """
     t0: float
     t1: float
@@ -95,6 +110,12 @@ class SwingTrajectory:
     late_limit_m: float
     xy_fraction: float = 0.8
     depth_m: float = 0.0
+    lift_fraction: float = 0.0
+
+    def __post_init__(self):
+        if not 0.0 <= self.lift_fraction < self.xy_fraction:
+            raise ValueError(f"lift_fraction {self.lift_fraction} must be "
+                             f"in [0, xy_fraction = {self.xy_fraction})")
 
     @property
     def apex_z(self) -> float:
@@ -112,15 +133,24 @@ class SwingTrajectory:
         """(p, v, a, yaw, yaw_rate, yaw_acc) at time t."""
         t0, t1 = self.t0, self.t1
         t_xy = t0 + self.xy_fraction * (t1 - t0)
+        if self.lift_fraction > 0.0:
+            # Lift, move at the apex height, descend.
+            t_up = t0 + self.lift_fraction * (t1 - t0)
+            t_dn = t_xy
+        else:
+            # The apex at mid-swing, the horizontal motion from lift-off.
+            t_up = t_dn = 0.5 * (t0 + t1)
+        t_h0 = t_up if self.lift_fraction > 0.0 else t0
         p, v, a = (np.asarray(x, float).copy() for x in min_jerk(
-            t, t0, t_xy, self.p0, self.p1))
-        tm = 0.5 * (t0 + t1)
+            t, t_h0, t_xy, self.p0, self.p1))
         vd = self.touchdown_speed
-        if t <= tm:
-            z, zd, zdd = _quintic(t, t0, tm, self.p0[2], 0.0, self.apex_z,
+        if t <= t_up:
+            z, zd, zdd = _quintic(t, t0, t_up, self.p0[2], 0.0, self.apex_z,
                                   0.0)
+        elif t <= t_dn:
+            z, zd, zdd = self.apex_z, 0.0, 0.0
         elif t <= t1:
-            z, zd, zdd = _quintic(t, tm, t1, self.apex_z, 0.0,
+            z, zd, zdd = _quintic(t, t_dn, t1, self.apex_z, 0.0,
                                   self.p1[2] - self.depth_m, -vd)
         else:
             drop = min(self.depth_m + vd * (t - t1), self.late_limit_m)
@@ -129,7 +159,7 @@ class SwingTrajectory:
             zdd = 0.0
         p[2], v[2], a[2] = z, zd, zdd
         dyaw = _wrap(self.yaw1 - self.yaw0)
-        y, yd, ydd = min_jerk(t, t0, t_xy, np.array([self.yaw0]),
+        y, yd, ydd = min_jerk(t, t_h0, t_xy, np.array([self.yaw0]),
                               np.array([self.yaw0 + dyaw]))
         return p, v, a, float(y[0]), float(yd[0]), float(ydd[0])
 

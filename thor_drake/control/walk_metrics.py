@@ -34,6 +34,14 @@ early_touchdowns,           --    touchdowns more than
 late_touchdowns                   ``touchdown_on_time_s`` before/after the
                                   planned time (a late one past the limit
                                   ends the walk)
+swing_collisions            --    contacts of a swinging sole with the
+                                  terrain (true contact flag, contact
+                                  results, 1 kHz) that begin after its
+                                  lift-off (the first 50 ms in the air)
+                                  and before the touchdown window (from
+                                  the first instant the true sole is
+                                  within 2 cm of its planned foothold in
+                                  xy); per step and summed
 estimator_drift_m           m     estimated against true pelvis position at
                                   the end
 torque_saturation_ticks     --    controller ticks with any joint torque
@@ -59,6 +67,11 @@ TRUE_CONTACT_N = 5.0
 AIRBORNE_N = 0.5
 #: A flight: the sole in the air for at least this long (s).
 FLIGHT_S = 0.05
+#: The touchdown window opens when the true sole is this close to its
+#: planned foothold in xy (m): the footholds of a block walk keep 4 cm
+#: from the block edges, so a toe this short of its foothold is still
+#: 2 cm clear of the face it steps onto.
+TOUCHDOWN_XY_M = 0.02
 
 
 def _find(diagram, name):
@@ -128,6 +141,56 @@ def last_flight_end(t, airborne) -> float:
     return np.inf
 
 
+def first_flight_start(t, airborne) -> float:
+    """Start time of the first run of ``airborne`` samples that lasts at
+    least :data:`FLIGHT_S`; inf if there is none."""
+    a = np.concatenate([[False], np.asarray(airborne, bool), [False]])
+    edges = np.flatnonzero(np.diff(a.astype(int)))
+    for s, e in zip(edges[::2], edges[1::2] - 1):
+        if t[e] - t[s] >= FLIGHT_S:
+            return float(t[s])
+    return np.inf
+
+
+def contact_onsets(t, touching, t_from, t_to) -> int:
+    """Contact episodes (rising edges of ``touching``) that begin in
+    (``t_from``, ``t_to``)."""
+    c = np.asarray(touching, bool)
+    rise = np.flatnonzero(c[1:] & ~c[:-1]) + 1
+    tr = np.asarray(t)[rise]
+    return int(np.sum((tr > t_from) & (tr < t_to)))
+
+
+def swing_collisions(steps, tf, touching, t_pose, p_soles, t_end):
+    """Per step (adds ``swing_collisions`` to each entry) and in total:
+    contacts of the swinging sole with the terrain before its touchdown
+    window (module docstring).
+
+    Args:
+        steps: the step log entries (dicts, changed in place).
+        tf: (N) contact sample times (s); touching: (2, N) bool, each
+            sole in contact with the terrain.
+        t_pose: (M) pose sample times (s); p_soles: (2, M, 2) true sole
+            xy (m).
+        t_end: end of the run (s), for a step without a touchdown.
+    """
+    total = 0
+    for e in steps:
+        k = cv.FEET.index(e["foot"])
+        t1 = e["touchdown_s"] if e.get("touchdown_s") is not None \
+            else t_end
+        swing = (tf >= e["lift_off_s"]) & (tf <= t1)
+        t_free = first_flight_start(tf, swing & ~touching[k])
+        near = np.linalg.norm(p_soles[k] - np.asarray(
+            e["planned_foothold"][0:2]), axis=1) <= TOUCHDOWN_XY_M
+        near &= (t_pose > t_free) & (t_pose <= t1)
+        t_win = float(t_pose[np.argmax(near)]) if near.any() else t1
+        n = contact_onsets(tf, touching[k], t_free, min(t_win, t1))
+        e["swing_collisions"] = n
+        total += n
+    return total
+
+
 def walk_metrics(r) -> dict:
     """The walk metrics (module docstring) of a run's
     :class:`thor_drake.metrics.RunLogs`; {} without a step behaviour."""
@@ -188,6 +251,14 @@ def walk_metrics(r) -> dict:
                 lat.append(e["detection_latency_ms"])
             else:
                 e["true_contact_s"] = None
+        from thor_drake.station import CONTACT_SUMMARY
+        touching = np.vstack([F[CONTACT_SUMMARY.index(f"contact_{f}")]
+                              for f in cv.FEET]) > 0.5
+        p_soles = np.array([[p[cv.SOLE_BODIES[f]].translation()[0:2]
+                             for p in poses] for f in cv.FEET])
+        out["swing_collisions"] = swing_collisions(
+            steps, tf, touching, np.asarray(r.t), p_soles,
+            float(root_context.get_time()))
     out["touchdown_latency_ms_max"] = float(max(lat)) if lat else None
     out["touchdown_latency_ms_mean"] = float(np.mean(lat)) if lat else None
     out["touchdowns_before_contact"] = before
