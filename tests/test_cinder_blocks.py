@@ -7,13 +7,13 @@ test walks the scenario and checks the walk, the swing collisions and the
 true soles' clearance of the block edges.
 """
 
-import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from thor_drake import conventions as cv
 from thor_drake.control import swing as mut
 from thor_drake.control.step import Walk, transform_plan
 from thor_drake.control.walk_metrics import swing_collisions
@@ -305,8 +305,6 @@ def walk(scenario):
 def _true_soles(result):
     """(times, [(p, yaw) of the left and right sole frames] per sample)
     from the true state log."""
-    from thor_drake import conventions as cv
-
     built, ctx = result.built, result.context
     plant, robot = built.info.plant, built.info.robot_instance
     log = built.loggers["state"].FindLog(ctx)
@@ -351,7 +349,6 @@ def test_cinder_block_walk(walk, scenario):
     # The true soles against the block edges.
     edges = np.vstack([_block_edges(b) for b in scenario.terrain.blocks])
     t, soles = _true_soles(walk)
-    from thor_drake import conventions as cv
     for e in m["steps"]:
         k = cv.FEET.index(e["foot"])
         t0, t1 = e["lift_off_s"], e["planned_touchdown_s"]
