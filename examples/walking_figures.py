@@ -1,4 +1,4 @@
-"""Walking on cement in the style of Figs. 3.9-3.11.
+"""Walking on cement in the style of Figs. 2.17 and 3.9-3.11.
 
 Runs ``diagrams/walk_cement.yaml`` (the hardware gait: 0.175 m steps of
 3.5 s) and writes to --out-dir:
@@ -6,6 +6,8 @@ Runs ``diagrams/walk_cement.yaml`` (the hardware gait: 0.175 m steps of
   fig3_9_dcm.png                DCM reference, estimated and true; VRP
   fig3_10_left_foot_force.png   left-foot normal force, QP and F/T
   fig3_11_cop.png               eCMP reference, optimized and F/T CoP
+  fig2_17_hip_torques.png       hip yaw and roll torques of both legs,
+                                commanded (feedforward) and applied
   walk_metrics.json
   walk.html                     (with --record) standalone Meshcat replay
 

@@ -134,10 +134,15 @@ def test_plan_random_cli(tmp_path, capsys):
 @pytest.mark.slow
 def test_walking_figures_example(tmp_path):
     """examples/walking_figures.py on a one-step plan (the left foot
-    swings): the three figures are written, and their series are
+    swings): the four figures are written, and their series are
     physical: the left sole carries nothing while it swings, and in the
     final stance each foot carries about half the weight, measured and
-    optimized alike."""
+    optimized alike.  Fig. 2.17: in single support the stance hip roll
+    torque is the gravity moment, about that joint's axis, of everything
+    it holds up (a static oracle from the true state), far above the
+    swing hip's; the applied torque follows the command; the hip yaw
+    torque (a vertical axis: no gravity moment) stays an order of
+    magnitude below the hip roll torque, as in the dissertation."""
     import importlib.util
 
     import numpy as np
@@ -160,11 +165,13 @@ def test_walking_figures_example(tmp_path):
     m = ex.run(out_dir=out, plan=plan, duration=7.0)
     assert m["steps_completed"] == 1 and not m["fell"]
     for name in ("fig3_9_dcm.png", "fig3_10_left_foot_force.png",
-                 "fig3_11_cop.png", "walk_metrics.json"):
+                 "fig3_11_cop.png", "fig2_17_hip_torques.png",
+                 "walk_metrics.json"):
         assert (out / name).stat().st_size > 1000, name
     # The series themselves, from a second short run of the same plan.
     s = load_scenario(WALK, overrides=[f"controller.behavior.plan={plan}"])
-    series = walk_series(run(scenario=s, duration=7.0))
+    result = run(scenario=s, duration=7.0)
+    series = walk_series(result)
     weight = 60.0 * 9.81
     ts = series["t_state"]
     e = m["steps"][0]
@@ -176,6 +183,47 @@ def test_walking_figures_example(tmp_path):
     t = series["t"]
     opt = series["fz_left_opt"][t > t[-1] - 0.5].mean() / weight
     assert abs(opt - share) < 0.05
+    # Fig. 2.17 (rows l_hip_yaw, l_hip_roll, r_hip_yaw, r_hip_roll).
+    applied = series["tau_hip_applied"]
+    held = np.clip(np.searchsorted(t, ts, side="right") - 1, 0, len(t) - 1)
+    commanded = series["tau_hip_commanded"][:, held]
+    X = result.built.loggers["state"].FindLog(result.context).data()
+    stance = applied[3, swing]
+    oracle = np.array([_held_gravity_moment(result.built, "r_hip_roll", x)
+                       for x in X[:, swing].T])
+    assert np.all(np.abs(stance - oracle) < 0.1 * np.abs(oracle))
+    assert np.abs(oracle).min() > 40.0
+    assert np.abs(applied[1, swing]).max() < 0.2 * np.abs(stance).min()
+    assert np.abs(applied[:, swing] - commanded[:, swing]).max() < (
+        0.05 * np.abs(stance).min())
+    roll_peak = np.abs(applied[[1, 3]]).max()
+    assert np.abs(applied[[0, 2]]).max() < 0.1 * roll_peak
+    assert np.abs(series["tau_hip_commanded"][[0, 2]]).max() < (
+        0.1 * np.abs(series["tau_hip_commanded"][[1, 3]]).max())
+
+
+def _held_gravity_moment(built, joint_name, x):
+    """Gravity moment about a joint's axis of the robot's bodies on its
+    parent side (N m, positive about the axis): the torque the joint
+    carries statically when that side rests on it alone."""
+    import numpy as np
+
+    plant, robot = built.info.plant, built.info.robot_instance
+    joint = plant.GetJointByName(joint_name, robot)
+    child_side = set(plant.GetBodiesKinematicallyAffectedBy([joint.index()]))
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(ctx, x)
+    X_WJ = joint.frame_on_child().CalcPoseInWorld(ctx)
+    axis_W = X_WJ.rotation() @ joint.revolute_axis()
+    moment = np.zeros(3)
+    for i in plant.GetBodyIndices(robot):
+        body = plant.get_body(i)
+        m = body.get_mass(ctx)
+        if i in child_side or m == 0.0:
+            continue
+        p = body.EvalPoseInWorld(ctx) @ body.CalcCenterOfMassInBodyFrame(ctx)
+        moment += np.cross(p - X_WJ.translation(), [0.0, 0.0, -9.81 * m])
+    return float(axis_W @ moment)
 
 
 def test_last_flight_end_ignores_chatter():

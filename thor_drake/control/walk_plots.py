@@ -1,10 +1,13 @@
-"""Walking figures from a finished run (Figs. 3.9-3.11 on cement).
+"""Walking figures from a finished run (Figs. 2.17, 3.9-3.11 on cement).
 
 :func:`walk_series` collects, from the loggers of a run with the step
 behaviour, the DCM reference and estimate, the VRP command, the plan's
 eCMP, the optimized and the F/T-measured CoP, the optimized and measured
-left-foot force and the support state; :func:`plot_walk` draws
+left-foot force, the hip yaw and roll torques (commanded and applied) and
+the support state; :func:`plot_walk` draws
 
+* ``fig2_17``: hip yaw and roll torques of both legs, the whole-body
+  controller's feedforward command and the station's torque estimate;
 * ``fig3_9``: DCM reference, estimated and true DCM, VRP command (x, y);
 * ``fig3_10``: left-foot vertical force, optimized (QP) and measured (F/T);
 * ``fig3_11``: CoP reference (eCMP), optimized and measured CoP (x, y).
@@ -22,8 +25,19 @@ def _find(diagram, name):
         return None
 
 
+#: The joints of Fig. 2.17, in the order of the ``tau_hip_*`` rows.
+HIP_YAW_ROLL_JOINTS = ("l_hip_yaw", "l_hip_roll", "r_hip_yaw", "r_hip_roll")
+
+
 def walk_series(result) -> dict:
-    """The time series of a walk (arrays, world frame, metres and N)."""
+    """The time series of a walk (arrays, world frame, metres, N, N m).
+
+    ``tau_hip_commanded`` (on ``t``) is the whole-body controller's
+    joint torque feedforward and ``tau_hip_applied`` (on ``t_state``) the
+    station's ``joint_torque_estimated`` (ideal actuation: the torque
+    applied to the joint; SEAs: the load-cell estimate), rows in
+    :data:`HIP_YAW_ROLL_JOINTS` order, each positive about its joint axis
+    (conventions: yaw +z, roll +x of the parent frame)."""
     from thor_drake.control.walk_metrics import (measured_cop,
                                                  sole_load_below_sensor)
     from thor_drake.metrics import true_dcm
@@ -40,6 +54,9 @@ def walk_series(result) -> dict:
     ecmp = _find(d, "log_ecmp_reference").FindLog(ctx).data()
     sup = _find(d, "log_support").FindLog(ctx).data()
     F = _find(d, "log_wbc_forces").FindLog(ctx).data()
+    hips = [cv.CONTROLLED_JOINTS.index(j) for j in HIP_YAW_ROLL_JOINTS]
+    tau_cmd = _find(d, "log_wbc_tau").FindLog(ctx).data()[hips]
+    tau_applied = built.loggers["torque"].FindLog(ctx).data()[hips]
     plant = built.info.plant
     robot = built.info.robot_instance
     xs = built.loggers["state"].FindLog(ctx)
@@ -65,7 +82,8 @@ def walk_series(result) -> dict:
             "cop_opt": W[9:11], "ecmp": ecmp, "support": sup,
             "fz_left_opt": F[0:12].reshape(4, 3, -1)[:, 2].sum(0),
             "t_state": ts, "dcm_true": dcm_true, "cop_measured": cop_meas,
-            "fz_left_measured": fz_meas}
+            "fz_left_measured": fz_meas, "tau_hip_commanded": tau_cmd,
+            "tau_hip_applied": tau_applied}
 
 
 def _shade_single_support(ax, s):
@@ -79,8 +97,9 @@ def _shade_single_support(ax, s):
 
 
 def plot_walk(series: dict, out_dir) -> list:
-    """Writes fig3_9_dcm.png, fig3_10_left_foot_force.png and
-    fig3_11_cop.png into ``out_dir``; returns the paths."""
+    """Writes fig3_9_dcm.png, fig3_10_left_foot_force.png,
+    fig3_11_cop.png and fig2_17_hip_torques.png into ``out_dir``; returns
+    the paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -140,4 +159,33 @@ def plot_walk(series: dict, out_dir) -> list:
     paths.append(out_dir / "fig3_11_cop.png")
     save_figure_atomic(fig, paths[-1], dpi=110)
     plt.close(fig)
+    paths.append(_plot_hip_torques(s, out_dir / "fig2_17_hip_torques.png"))
     return paths
+
+
+def _plot_hip_torques(s, path):
+    """Fig. 2.17: hip yaw (top) and roll (bottom) torques of both legs,
+    commanded (dashed) and applied (solid)."""
+    import matplotlib.pyplot as plt
+
+    from thor_drake.io import save_figure_atomic
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for a, (ax, axis) in enumerate(zip(axes, ("yaw", "roll"))):
+        _shade_single_support(ax, s)
+        for k, (side, color) in enumerate((("left", "C0"),
+                                           ("right", "C1"))):
+            row = 2 * k + a
+            ax.plot(s["t"], s["tau_hip_commanded"][row], "--", color=color,
+                    lw=0.8, label=f"{side}, commanded")
+            ax.plot(s["t_state"], s["tau_hip_applied"][row], color=color,
+                    lw=1.0, label=f"{side}, applied")
+        ax.set_ylabel(f"hip {axis} torque (N m)")
+    axes[1].legend(loc="lower left", fontsize=8, ncol=2)
+    axes[0].set_title("Fig. 2.17: hip yaw and roll torques while walking "
+                      "(grey: single support)")
+    axes[1].set_xlabel("t (s)")
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return path
