@@ -4,10 +4,14 @@
 # actuation and start pose are those of stand_double.yaml: the controller
 # models flat ground and knows nothing of the board.  The start pose puts
 # the sole centres 3.5 cm ahead of the hinge, so the board tips forward
-# onto its stop within 0.2 s and THOR stands on the 12 deg incline.  At
-# t = 2 s a push on the chest from the front, 100 N for 0.1 s (10 N s),
-# swings the board over to its other stop and THOR rides it there and
-# back (docs/terrain.md: the push sizes around it; 25 N s falls).
+# onto its stop within 0.2 s and THOR stands on the 12 deg incline (with
+# the sole centres over the hinge the board rocks +-9 deg for 0.7 s and
+# settles on a stop picked by that transient; no stance keeps it level,
+# the CoP being pinned to the hinge line: docs/terrain.md).  At
+# t = 2 s a push on the chest from the front, 45 N for 0.1 s (4.5 N s),
+# lifts the board 5 deg off its stop and THOR brings it back, the soles
+# flat on the board throughout.  Pushes of 6 N s and more swing the board
+# over to its other stop; 25 N s falls (docs/terrain.md).
 simulation_duration: 5.0
 terrain: !BalanceBoard {}
 # Each sole is a compliant pressure patch (docs/terrain.md).
@@ -30,7 +34,7 @@ push:
   body: torso
   time_s: 2.0
   duration_s: 0.1
-  force_n: [-100.0, 0.0, 0.0]
+  force_n: [-45.0, 0.0, 0.0]
   point_m: [0.11, 0.0, 0.30]
 # The board is on its stop from 0.2 s; the steady window holds the push.
 metrics:

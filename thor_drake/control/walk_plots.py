@@ -170,7 +170,7 @@ def _plot_hip_torques(s, path):
 
     from thor_drake.io import save_figure_atomic
 
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(10.5, 6), sharex=True)
     for a, (ax, axis) in enumerate(zip(axes, ("yaw", "roll"))):
         _shade_single_support(ax, s)
         for k, (side, color) in enumerate((("left", "C0"),
@@ -181,7 +181,8 @@ def _plot_hip_torques(s, path):
             ax.plot(s["t_state"], s["tau_hip_applied"][row], color=color,
                     lw=1.0, label=f"{side}, applied")
         ax.set_ylabel(f"hip {axis} torque (N m)")
-    axes[1].legend(loc="lower left", fontsize=8, ncol=2)
+    # Outside the axes: the roll torques fill the panel in single support.
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     axes[0].set_title("Fig. 2.17: hip yaw and roll torques while walking "
                       "(grey: single support)")
     axes[1].set_xlabel("t (s)")
