@@ -58,7 +58,8 @@ from pydrake.systems.framework import LeafSystem
 from thor_drake import conventions as cv
 from thor_drake import model
 from thor_drake.control import tasks
-from thor_drake.control.swing import SwingTrajectory, TouchdownDetector
+from thor_drake.control.swing import (SwingTrajectory, TouchdownDetector,
+                                      _quintic)
 from thor_drake.errors import ThorInputError
 from thor_drake.planning import dcm as dcm_mod
 from thor_drake.planning.footsteps import (SOLE_HALF_WIDTH_M, SOLE_HEEL_X_M,
@@ -67,6 +68,8 @@ from thor_drake.planning.footsteps import (SOLE_HALF_WIDTH_M, SOLE_HEEL_X_M,
 
 GRAVITY = 9.81
 MODES = ("standing", "double", "single", "final", "safe")
+#: Toe-off stages of the trailing foot in double support (Sec. 3.5.2).
+TOE_NONE, TOE_SHIFTED, TOE_PIVOT, TOE_HELD = 0, 1, 2, 3
 
 
 @dc.dataclass
@@ -123,6 +126,47 @@ class Walk:
         plan_match_tolerance_m: largest distance between a plan's initial
             foot and the robot's start foot (m).
         mpc_window_s: the DCM planner's MPC window (s), Sec. 4.5.3.
+        toe_off: the reactive toe-off of Sec. 3.5.2 (module docstring):
+            True, with the limits below, in every scenario; False only to
+            show what the walk does without it.
+        toe_off_knee_soft_limit_rad: the trailing leg's measured knee
+            pitch at or below which (the knee straightening towards its
+            0 rad hard limit) its toe-off starts (rad).  0.61 rad
+            (35 deg), measured: the nominal stance is at 62 deg, the
+            trailing knee of the 0.175 m hardware gait stays above 45 deg
+            in double support, that of the 0.35 m stride (Fig. 4.9)
+            straightens to 25-30 deg by lift-off.
+        toe_off_ankle_soft_limit_rad: the trailing leg's measured ankle
+            pitch at or below which (dorsiflexion, towards the -55 deg
+            hard limit) its toe-off starts (rad).  -0.79 rad (-45 deg):
+            10 deg from the hard limit, what the QP's joint-range horizon
+            (eq. 3.14, 0.15 s) needs at the ankle's double-support rate
+            of about 0.5 rad/s; the nominal stance is at -32 deg, both
+            strides above stay above -44 deg in double support.
+        toe_off_shift_s: after the heel contacts move to the toe line, the
+            heel contacts are switched off this much later (s): 2
+            controller ticks at 150 Hz, for the QP to move the foot's load
+            onto the toe line before the foot may pivot.
+        toe_off_max_pitch_rad: critical toe pitch (rad, heel up): a
+            pivoting foot is held at it by the swing-foot angular task
+            until lift-off.  0.5 rad (29 deg) leaves the ankle pitch its
+            plantar-flexion range and keeps the toe line (1 cm inside the
+            sole edge) under the foot.
+        toe_off_pivot_s: the pivoting foot's pitch reference rises from
+            level to ``toe_off_max_pitch_rad`` over this (s, minimum
+            jerk).  The QP has no leg-joint task, so a free pivot is set
+            by its regularisation alone: measured, the foot flops to the
+            critical pitch in 0.12 s and throws the ankle roll onto its
+            limit; 0.4 s is most of a 0.5 s double support.
+        toe_off_swing_peak_fraction: after a toe-off the swing foot's
+            pitch goes on, from the pivot's pitch and rate at lift-off, to
+            ``toe_off_max_pitch_rad`` at this fraction of the swing: the
+            knee trigger fires late in double support, and a foot
+            levelled while it is behind the body dorsiflexes the ankle
+            to within 1 deg of its limit (measured on the closing step).
+        toe_off_level_fraction: ... then back to level by this fraction
+            of the swing: 0.8, the end of the swing's horizontal window
+            (``swing_xy_fraction``), so the foot lands flat.
     """
     plan: str = ""
     start_time_s: float = 1.0
@@ -141,6 +185,14 @@ class Walk:
     touchdown_on_time_s: float = 0.1
     plan_match_tolerance_m: float = 0.03
     mpc_window_s: float = 0.5
+    toe_off: bool = True
+    toe_off_knee_soft_limit_rad: float = 0.61
+    toe_off_ankle_soft_limit_rad: float = -0.79
+    toe_off_shift_s: float = 0.013
+    toe_off_max_pitch_rad: float = 0.5
+    toe_off_pivot_s: float = 0.4
+    toe_off_swing_peak_fraction: float = 0.3
+    toe_off_level_fraction: float = 0.8
 
 
 def validate_walk(w: Walk) -> Walk:
@@ -178,6 +230,26 @@ def validate_walk(w: Walk) -> Walk:
             <= w.swing_xy_fraction - 0.1):
         bad("swing_lift_fraction", "in [0, swing_xy_fraction - 0.1]",
             w.swing_lift_fraction)
+    for key in ("toe_off_knee_soft_limit_rad",
+                "toe_off_ankle_soft_limit_rad"):
+        v = getattr(w, key)
+        if not math.isfinite(v):
+            bad(key, "finite", v)
+    if not (math.isfinite(w.toe_off_shift_s) and w.toe_off_shift_s >= 0):
+        bad("toe_off_shift_s", ">= 0", w.toe_off_shift_s)
+    if not (math.isfinite(w.toe_off_max_pitch_rad)
+            and 0 < w.toe_off_max_pitch_rad < 1.2):
+        bad("toe_off_max_pitch_rad", "in (0, 1.2)", w.toe_off_max_pitch_rad)
+    if not (math.isfinite(w.toe_off_pivot_s) and w.toe_off_pivot_s > 0):
+        bad("toe_off_pivot_s", "> 0", w.toe_off_pivot_s)
+    if not 0.05 <= w.toe_off_swing_peak_fraction <= 0.9:
+        bad("toe_off_swing_peak_fraction", "in [0.05, 0.9]",
+            w.toe_off_swing_peak_fraction)
+    if not (w.toe_off_swing_peak_fraction + 0.05
+            <= w.toe_off_level_fraction <= 1.0):
+        bad("toe_off_level_fraction",
+            "in [toe_off_swing_peak_fraction + 0.05, 1]",
+            w.toe_off_level_fraction)
     if w.preview_steps < 0:
         bad("preview_steps", ">= 0", w.preview_steps)
     load_walk_plan(w)      # a missing or invalid plan file fails here
@@ -207,6 +279,16 @@ def _rz(yaw):
 
 def _yaw_of(R):
     return math.atan2(R[1, 0], R[0, 0])
+
+
+def _ry(pitch):
+    c, s = math.cos(pitch), math.sin(pitch)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _pitch_of(R):
+    """Pitch of a sole (rad): positive toe down, heel up."""
+    return math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
 
 
 def transform_plan(plan: FootstepPlan, xy, yaw, ground) -> FootstepPlan:
@@ -274,6 +356,13 @@ class WalkState:
         self.log = ()              # per-step dicts
         self.replans = 0
         self.events = ()           # (time, text) of notable events
+        # Toe-off of the trailing foot (Sec. 3.5.2): stage TOE_*, when
+        # it started, the step's toe-off log, the lift-off pitch of the
+        # swing after it.
+        self.toe = TOE_NONE
+        self.toe_t = 0.0
+        self.toe_log = None
+        self.swing_pitch = None    # (pitch, rate) at lift-off, or None
 
     def __deepcopy__(self, memo):
         new = copy.copy(self)
@@ -343,6 +432,21 @@ class StepBehavior(LeafSystem):
             min_swing_fraction=cfg.touchdown_min_swing_fraction,
             sole_x=(SOLE_HEEL_X_M, SOLE_TOE_X_M), sole_y=SOLE_HALF_WIDTH_M,
             depth=model.SOLE_DEPTH)
+        # Toe-off: the trailing leg's knee and ankle pitch (port order),
+        # and the per-foot reference tuples, built once.
+        self._knee = [cv.index_of(f"{f[0]}_knee_pitch") for f in cv.FEET]
+        self._ankle = [cv.index_of(f"{f[0]}_ankle_pitch") for f in cv.FEET]
+        self._heel_refs = []
+        self._hold_refs = []
+        for k in range(2):
+            def pair(v, k=k):
+                out = [tasks.HEEL_ON, tasks.HEEL_ON]
+                out[k] = v
+                return tuple(out)
+            self._heel_refs.append({TOE_SHIFTED: pair(tasks.HEEL_AT_TOE),
+                                    TOE_PIVOT: pair(tasks.HEEL_OFF),
+                                    TOE_HELD: pair(tasks.HEEL_OFF)})
+            self._hold_refs.append((k == 0, k == 1))
         nx = cm.nq + cm.nv
         self._x_in = self.DeclareVectorInputPort("state_estimated", nx)
         self._w_in = [self.DeclareVectorInputPort(f"foot_wrench_{f}", 6)
@@ -453,7 +557,9 @@ class StepBehavior(LeafSystem):
         elif st.mode == "double":
             s0 = st.sub.steps[0]
             if t - st.t0 >= s0.start_s + s0.double_support_s - 1e-9:
-                self._lift_off(st, t)
+                self._lift_off(st, t, x)
+            elif cfg.toe_off:
+                self._toe_off(st, t, x, cv.FEET.index(s0.foot))
         elif st.mode == "single":
             sw = st.swing
             k = st.swing_foot
@@ -476,12 +582,61 @@ class StepBehavior(LeafSystem):
                               "planned foothold")
         state.get_mutable_abstract_state(int(self._state)).set_value(st)
 
-    def _lift_off(self, st, t):
+    def _sole_pose(self, x, k):
+        """(R, p) of sole ``k``'s frame at the estimated state ``x``."""
+        p, ctx = self._cm.plant, self._ctx
+        p.SetPositionsAndVelocities(ctx, x)
+        X = self._cm.sole_frame[k].CalcPoseInWorld(ctx)
+        return X.rotation().matrix(), X.translation()
+
+    def _toe_off(self, st, t, x, k):
+        """The reactive toe-off of the trailing foot ``k`` in double
+        support (Sec. 3.5.2): soft limit -> heel contacts on the toe line
+        -> heel contacts off (the foot pivots) -> critical pitch: held."""
+        cfg = self._cfg
+        if st.toe == TOE_NONE:
+            q = x[self._cm.qi]
+            knee, ankle = q[self._knee[k]], q[self._ankle[k]]
+            trig = ("knee_pitch" if knee <= cfg.toe_off_knee_soft_limit_rad
+                    else "ankle_pitch"
+                    if ankle <= cfg.toe_off_ankle_soft_limit_rad else None)
+            if trig is None:
+                return
+            st.toe, st.toe_t = TOE_SHIFTED, t
+            st.toe_log = {"time_s": float(t), "trigger": trig,
+                          "knee_pitch_rad": float(knee),
+                          "ankle_pitch_rad": float(ankle),
+                          "heel_off_s": None, "held_s": None,
+                          "lift_off_pitch_rad": None}
+            st.events = st.events + ((t, f"step {st.step}: toe-off "
+                                      f"({trig})"),)
+        elif st.toe == TOE_SHIFTED:
+            if t - st.toe_t >= cfg.toe_off_shift_s - 1e-9:
+                st.toe = TOE_PIVOT
+                st.toe_log = dict(st.toe_log, heel_off_s=float(t))
+        elif st.toe == TOE_PIVOT:
+            R, _ = self._sole_pose(x, k)
+            if _pitch_of(R) >= cfg.toe_off_max_pitch_rad:
+                st.toe = TOE_HELD
+                st.toe_log = dict(st.toe_log, held_s=float(t))
+
+    def _lift_off(self, st, t, x=None):
         step = self.plan.steps[st.step]
         k = cv.FEET.index(step.foot)
         s0 = st.sub.steps[0]
         t1 = st.t0 + s0.start_s + s0.duration_s
         p0 = st.feet[k]
+        st.swing_pitch = None
+        if st.toe not in (TOE_NONE, TOE_SHIFTED) and x is not None:
+            # The swing starts from the pivoted foot: its estimated
+            # position, and the pivot's pitch reference (continuous).
+            R, p = self._sole_pose(x, k)
+            p0 = np.concatenate([p, [p0[3]]])
+            th, thd = self._pivot_pitch(st, t)[0:2]
+            st.swing_pitch = (th, thd)
+            st.toe_log = dict(st.toe_log,
+                              lift_off_pitch_rad=float(_pitch_of(R)))
+        st.toe = TOE_NONE
         st.swing = SwingTrajectory(
             t0=t, t1=t1, p0=p0[0:3].copy(), p1=step.pose[0:3].copy(),
             yaw0=float(p0[3]), yaw1=float(step.pose[3]),
@@ -504,7 +659,7 @@ class StepBehavior(LeafSystem):
              "planned_touchdown_s": float(st.swing.t1),
              "touchdown_s": None if landed is None else float(t),
              "planned_foothold": [float(v) for v in step.pose],
-             "kind": kind}
+             "kind": kind, "toe_off": st.toe_log}
         if landed is not None:
             e["foothold"] = [float(v) for v in landed]
             e["foothold_error_m"] = float(np.linalg.norm(
@@ -519,6 +674,8 @@ class StepBehavior(LeafSystem):
         tol = self._cfg.touchdown_on_time_s
         kind = "early" if dt < -tol else "late" if dt > tol else "on_time"
         st.log = st.log + (self._log_entry(st, t, landed, kind),)
+        st.toe_log = None
+        st.swing_pitch = None
         st.feet[k] = landed
         st.t_land, st.land_foot = t, k
         st.step += 1
@@ -595,8 +752,13 @@ class StepBehavior(LeafSystem):
         return st.swing_foot if st.swing_foot >= 0 else 0
 
     def _calc_support(self, context, output):
-        output.SetFromVector(self.support(self._get(context),
-                                          context.get_time()))
+        st = self._get(context)
+        w = self.support(st, context.get_time())
+        if st.toe != TOE_NONE and st.mode == "double":
+            # A foot on its toe is no kinematic anchor (eq. 3.27 assumes
+            # resting contact points): the estimator uses the other foot.
+            w[cv.FEET.index(st.sub.steps[0].foot)] = 0.0
+        output.SetFromVector(w)
 
     def _calc_status(self, context, output):
         st = self._get(context)
@@ -614,12 +776,24 @@ class StepBehavior(LeafSystem):
         yaws = st.feet[:, 3].copy()
         fw = np.zeros((2, 3))
         fwd = np.zeros((2, 3))
+        heel = hold = None
+        R_feet = None
         if st.mode == "single" and st.swing is not None:
             k = st.swing_foot
             p, v, a, y, yd, ydd = st.swing(t)
             fp[k], fv[k], fa[k] = p, v, a
             yaws[k] = y
             fw[k, 2], fwd[k, 2] = yd, ydd
+            if st.swing_pitch is not None:
+                R_feet = np.array([_rz(y) for y in yaws])
+                R_feet[k], fw[k], fwd[k] = self._level(st, t, y, yd, ydd)
+        elif st.mode == "double" and st.toe != TOE_NONE:
+            k = cv.FEET.index(st.sub.steps[0].foot)
+            heel = self._heel_refs[k][st.toe]
+            if st.toe != TOE_SHIFTED:
+                hold = self._hold_refs[k]
+                R_feet = np.array([_rz(y) for y in yaws])
+                R_feet[k], fw[k], fwd[k] = self._pivot(st, t, yaws[k])
         elif st.mode == "safe" and st.hold_foot is not None:
             k = self._safe_swing(st)
             fp[k] = st.hold_foot[0]
@@ -632,7 +806,47 @@ class StepBehavior(LeafSystem):
         return tasks.TaskReferences(
             support=self.support(st, t), dcm=dcm, dcm_dot=dcm_dot,
             omega=om, omega_dot=omd, foot_p=fp, foot_v=fv, foot_a=fa,
-            foot_R=np.array([_rz(y) for y in yaws]), foot_w=fw,
+            foot_R=(np.array([_rz(y) for y in yaws]) if R_feet is None
+                    else R_feet), foot_w=fw,
             foot_wd=fwd, pelvis_R=_rz(pelvis_yaw) @ self._pelvis_R0,
             pelvis_w=z3, pelvis_wd=z3, q=self._q, qd=np.zeros(n),
-            qdd=np.zeros(n))
+            qdd=np.zeros(n), heel_contacts=heel, foot_hold=hold)
+
+    def _pivot_pitch(self, st, t):
+        cfg = self._cfg
+        t0 = st.toe_t + cfg.toe_off_shift_s
+        return tuple(float(v) for v in tasks.min_jerk(
+            t, t0, t0 + cfg.toe_off_pivot_s, 0.0,
+            cfg.toe_off_max_pitch_rad))
+
+    def _pivot(self, st, t, yaw):
+        """Pivoting sole (R, w, wd): the pitch from level at heel-off to
+        ``toe_off_max_pitch_rad`` (minimum jerk over ``toe_off_pivot_s``),
+        then held there."""
+        th, thd, thdd = self._pivot_pitch(st, t)
+        Rz = _rz(yaw)
+        return Rz @ _ry(th), thd * Rz[:, 1], thdd * Rz[:, 1]
+
+    def _level(self, st, t, y, yd, ydd):
+        """Swing sole (R, w, wd) after a toe-off, about the yawing foot's
+        y axis: the pitch goes on from the pivot's reference at lift-off
+        (pitch and rate ``st.swing_pitch``) to ``toe_off_max_pitch_rad``
+        by ``toe_off_swing_peak_fraction`` of the swing, then back to
+        level by ``toe_off_level_fraction`` (quintics, zero end
+        accelerations)."""
+        cfg, sw = self._cfg, st.swing
+        T = sw.t1 - sw.t0
+        ta = sw.t0 + cfg.toe_off_swing_peak_fraction * T
+        tb = sw.t0 + cfg.toe_off_level_fraction * T
+        top = cfg.toe_off_max_pitch_rad
+        if t < ta:
+            th, thd, thdd = _quintic(t, sw.t0, ta, st.swing_pitch[0],
+                                     st.swing_pitch[1], top, 0.0)
+        else:
+            th, thd, thdd = _quintic(t, ta, tb, top, 0.0, 0.0, 0.0)
+        Rz = _rz(y)
+        ey = Rz[:, 1]
+        ez = np.array([0.0, 0.0, 1.0])
+        w = yd * ez + thd * ey
+        wd = ydd * ez + thdd * ey + thd * yd * np.cross(ez, ey)
+        return Rz @ _ry(th), w, wd

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -133,6 +134,17 @@ class TaskReferences:
             (2, 3) angular velocity and acceleration references.
         pelvis_R, pelvis_w, pelvis_wd: pelvis orientation reference.
         q, qd, qdd: (30,) joint references (port order).
+        heel_contacts: None (both feet :data:`HEEL_ON`: the default, no
+            cost) or (2,) per foot [left, right] one of :data:`HEEL_ON`
+            (the four sole corners), :data:`HEEL_AT_TOE` (the two heel
+            points moved to the toe line, same y: the foot's CoP is
+            bounded on the toe line) or :data:`HEEL_OFF` (the heel points
+            carry no force and have no contact task: the foot pivots about
+            its two toe points).  The toe-off of Sec. 3.5.2.
+        foot_hold: None, or (2,) bools: a foot in contact whose flag is set
+            also tracks ``foot_R`` / ``foot_w`` / ``foot_wd`` (the
+            swing-foot angular task), so a pivoting foot stops rotating
+            (Sec. 3.5.2, the critical toe pitch).
     """
     support: np.ndarray
     dcm: np.ndarray
@@ -151,3 +163,11 @@ class TaskReferences:
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
+    heel_contacts: Optional[tuple] = None
+    foot_hold: Optional[tuple] = None
+
+
+#: ``TaskReferences.heel_contacts`` states of one foot (Sec. 3.5.2).
+HEEL_ON = 0
+HEEL_AT_TOE = 1
+HEEL_OFF = 2

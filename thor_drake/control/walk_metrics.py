@@ -46,6 +46,13 @@ estimator_drift_m           m     estimated against true pelvis position at
                                   the end
 torque_saturation_ticks     --    controller ticks with any joint torque
                                   command at its effort limit
+leg_joint_limit_margin_     deg   smallest distance of any leg joint (true
+min_deg, _joint                   state) from its hard position limit over
+                                  the run, and that joint
+toe_offs                    --    double supports whose trailing foot
+                                  pivoted onto its toe (the reactive
+                                  toe-off, Sec. 3.5.2); per step its time
+                                  and trigger in ``steps``
 steps                       --    per step: planned and actual touchdown
                                   times, foothold, foothold error, true
                                   contact time, detection latency, kind
@@ -191,6 +198,21 @@ def swing_collisions(steps, tf, touching, t_pose, p_soles, t_end):
     return total
 
 
+def leg_joint_limit_margin(joint_map, state):
+    """(smallest distance in degrees of a leg joint from its hard position
+    limit over the samples of ``state`` (the plant's [q; v] per column),
+    that joint's name); (None, None) without samples."""
+    if state.shape[1] == 0:
+        return None, None
+    legs = [i for i, n in enumerate(joint_map.names) if n in cv.LEG_JOINTS]
+    q = state[joint_map.q_index[legs]]
+    lo = joint_map.lower[legs][:, None]
+    hi = joint_map.upper[legs][:, None]
+    d = np.minimum(q - lo, hi - q).min(axis=1)
+    i = int(np.argmin(d))
+    return float(np.degrees(d[i])), joint_map.names[legs[i]]
+
+
 def walk_metrics(r) -> dict:
     """The walk metrics (module docstring) of a run's
     :class:`thor_drake.metrics.RunLogs`; {} without a step behaviour."""
@@ -281,6 +303,10 @@ def walk_metrics(r) -> dict:
         out["torque_saturation_ticks"] = int(np.sum(np.any(
             np.abs(tau) >= 0.999 * lim, axis=0)))
     out.update(_cop_and_force_errors(r, t_walk))
+    margin, joint = leg_joint_limit_margin(built.info.joint_map, r.state)
+    out["leg_joint_limit_margin_min_deg"] = margin
+    out["leg_joint_limit_margin_joint"] = joint
+    out["toe_offs"] = sum(1 for e in steps if e.get("toe_off") is not None)
     out["steps"] = steps
     return out
 

@@ -69,8 +69,9 @@ SOLVERS = ("osqp", "clarabel", "proxsuite", "quadprog")
 NUM_CONTACTS = 8
 BASIS = 4
 # Sole geometry (re-exported here for the QP's users).
-from thor_drake.model import (SOLE_CENTER_XY, SOLE_CORNERS,  # noqa: E402,F401
-                              SOLE_DEPTH, SOLE_FRAME_OFFSET,
+from thor_drake.model import (HEEL_CORNERS,  # noqa: E402,F401
+                              SOLE_CENTER_XY, SOLE_CORNERS, SOLE_DEPTH,
+                              SOLE_FRAME_OFFSET, TOE_CORNERS,
                               contact_corners)
 
 # Status codes of the ``solve_status`` output.
@@ -462,10 +463,22 @@ class ControllerModel:
             self._corners_key = key
         return self._pts
 
-    def terms(self, x: np.ndarray) -> DynamicsTerms:
+    def foot_offsets(self, points) -> np.ndarray:
+        """(2, 3, 5) per-sole offsets for :meth:`terms`: each foot's four
+        contact points ``points`` (2, 3, 4, sole body frame) and the
+        sole-frame origin.  Built once per contact layout by the caller
+        (a moved point changes its Jacobian and its wrench lever)."""
+        pts = np.empty((2, 3, 5))
+        pts[:, :, 0:4] = np.asarray(points, float)
+        pts[:, :, 4] = SOLE_FRAME_OFFSET
+        return pts
+
+    def terms(self, x: np.ndarray, offsets=None) -> DynamicsTerms:
         """Dynamics terms at ``x`` (one SetPositionsAndVelocities; per sole
         one spatial Jacobian, one bias acceleration and one pose; the
-        corners and the sole-frame origin are rigid offsets from them)."""
+        corners and the sole-frame origin are rigid offsets from them).
+        ``offsets``: None (both soles' points are ``corners``) or a
+        :meth:`foot_offsets` array (per-foot contact points)."""
         p, ctx = self.plant, self.context
         kV, W, zero3 = self._kV, self._W, self._zero3
         p.SetPositionsAndVelocities(ctx, x)
@@ -485,7 +498,7 @@ class ControllerModel:
         A = X @ M[0:6, :]
         Adot_v = X @ Cv[0:6]
         nv = self.nv
-        pts = self._offsets()
+        pts = self._offsets() if offsets is None else offsets
         # One spatial Jacobian and bias per sole body (at its origin Bo,
         # world frame); the corners and the sole-frame origin are rigid
         # offsets r (world axes) from Bo:
@@ -504,7 +517,7 @@ class ControllerModel:
             Rs[k] = X_WS.rotation().matrix()
             ps[k] = X_WS.translation()
         V6 = J6 @ v                                       # (2, 6) [w; v]
-        rr = np.swapaxes(Rs @ pts, 1, 2)                  # (2, 5, 3)
+        rr = np.swapaxes(Rs @ pts, 1, 2)       # (2, 5, 3); pts (2,)3x5
         S = skew_stack(rr.reshape(10, 3)).reshape(2, 5, 3, 3)
         Jw = J6[:, None, 0:3]                             # (2, 1, 3, nv)
         Jr = J6[:, None, 3:6] - S @ Jw                    # (2, 5, 3, nv)
@@ -1080,6 +1093,42 @@ class WbcCore:
                                  + [W.swing_foot_linear] * 3)
         self._zero3 = np.zeros(3)
         self._contact_sel = {}
+        self._heel_layouts = {}
+
+    def heel_layout(self, refs):
+        """(offsets for ``cm.terms`` or None, (8,) bool mask of the points
+        switched off or None) of ``refs.heel_contacts`` (Sec. 3.5.2
+        toe-off); (None, None) when both feet use their four corners.
+        Built once per layout: the per-foot point arrays are constants."""
+        h = getattr(refs, "heel_contacts", None)
+        if h is None:
+            return None, None
+        key = (int(h[0]), int(h[1]))
+        lay = self._heel_layouts.get(key)
+        if lay is None:
+            lay = self._make_heel_layout(key)
+            self._heel_layouts[key] = lay
+        return lay
+
+    def _make_heel_layout(self, key):
+        if key == (tasks.HEEL_ON, tasks.HEEL_ON):
+            return None, None
+        base = np.asarray(self.cm.corners, float)           # (3, 4)
+        pts = np.array([base, base])
+        off = np.zeros(NUM_CONTACTS, bool)
+        heel, toe = list(HEEL_CORNERS), list(TOE_CORNERS)
+        for k, state in enumerate(key):
+            if state not in (tasks.HEEL_ON, tasks.HEEL_AT_TOE,
+                             tasks.HEEL_OFF):
+                raise ValueError(f"heel_contacts[{k}] = {state}")
+            if state != tasks.HEEL_ON:
+                # Each heel point onto the toe line at its own y: heel
+                # right -> toe right, heel left -> toe left.
+                pts[k][0, heel] = base[0, toe]
+            if state == tasks.HEEL_OFF:
+                off[4 * k + np.array(heel)] = True
+        return (self.cm.foot_offsets(pts),
+                off if off.any() else None)
 
     def _contact_rows(self, active_corners):
         """Row indices (into the 24 corner rows) and weights of the active
@@ -1109,6 +1158,9 @@ class WbcCore:
                 else np.asarray(cu, float))
         upper = np.minimum(np.maximum(frac, 0.0), 1.0) * self.rho_max
         upper[~(frac > 0.0)] = 0.0
+        off = self.heel_layout(refs)[1]
+        if off is not None:
+            upper[off] = 0.0
         return upper
 
     def task_rows(self, terms: DynamicsTerms, refs, integrals):
@@ -1159,10 +1211,23 @@ class WbcCore:
             # r = 0 - Jdot v (contact_task_rows).
             rows.append((terms.Jc[sel], -terms.Jcdot_v[sel], w_c))
         kpl, kdl, kil, kpa, kda, kia = self._swing_gains
+        hold = getattr(refs, "foot_hold", None)
         for k in range(2):
             s = slice(6 + 6 * k, 12 + 6 * k)
             if active[k]:
                 I[s] = 0.0
+                if hold is not None and hold[k]:
+                    # A pivoting foot held at its pitch (Sec. 3.5.2): the
+                    # swing-foot angular task, PD only, on a foot in
+                    # contact.
+                    er = tasks.rotation_error(refs.foot_R[k],
+                                              terms.X_foot[k][0])
+                    a_ang = tasks.cartesian_pd(
+                        er, refs.foot_w[k], refs.foot_wd[k], self._zero3,
+                        terms.V_foot[k][0:3], kpa, kda)
+                    rows.append((terms.J_foot[k][0:3],
+                                 a_ang - terms.Jdot_v_foot[k][0:3],
+                                 self._w_swing[0:3]))
                 continue
             R, p = terms.X_foot[k]
             V = terms.V_foot[k]
@@ -1196,7 +1261,7 @@ class WbcCore:
 
         if not np.all(np.isfinite(x)):
             return fallback(STATUS_BAD_STATE)
-        terms = self.cm.terms(x)
+        terms = self.cm.terms(x, self.heel_layout(refs)[0])
         rows, integ, dlog, hdot_d, upper = self.task_rows(terms, refs,
                                                           integrals)
         # Per corner (4 per foot); WbcProblem.update repeats per basis.
