@@ -317,3 +317,24 @@ def test_hardware_gait_does_not_toe_off():
     assert m["steps_completed"] >= 2
     assert m["toe_offs"] == 0
     assert all(e["toe_off"] is None for e in m["steps"])
+
+
+def test_leg_joint_limit_margin_metric():
+    """The smallest distance of a leg joint from its limit, over samples
+    and both limits, in degrees; arm joints are not counted."""
+    from thor_drake.control.walk_metrics import leg_joint_limit_margin
+
+    jm = model.JointMap(
+        names=("l_knee_pitch", "r_ankle_pitch", "l_shoulder_pitch"),
+        q_index=np.array([0, 1, 2]), v_index=np.array([0, 1, 2]),
+        actuator_index=np.array([0, 1, 2]),
+        lower=np.array([0.0, -1.0, -3.0]), upper=np.array([2.0, 0.5, 3.0]),
+        effort=np.ones(3))
+    state = np.array([[1.0, 0.1, 1.5],       # knee: 0.1 from its lower
+                      [0.0, 0.45, -0.9],     # ankle: 0.05 from its upper
+                      [2.99, 0.0, 0.0],      # arm: ignored
+                      [9.0, 9.0, 9.0]])      # a velocity row
+    d, name = leg_joint_limit_margin(jm, state)
+    assert name == "r_ankle_pitch"
+    assert d == pytest.approx(math.degrees(0.05))
+    assert leg_joint_limit_margin(jm, state[:, :0]) == (None, None)
