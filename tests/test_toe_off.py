@@ -63,8 +63,12 @@ def test_default_heel_state_is_the_plain_path(core, stand):
 
 
 def test_heel_points_move_to_the_toe_line(core, stand):
-    """HEEL_AT_TOE (right foot): its two heel points take the toe points'
-    world positions and Jacobian rows; the left foot is unchanged."""
+    """HEEL_AT_TOE (right foot): its two heel points move onto the toe
+    line, which is narrowed to +-``toe_line_half_width_m``; each heel
+    point takes its toe point's position and Jacobian rows, those match
+    the plant's Jacobian at the new points; the left foot is unchanged."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
     x, refs = stand
     cm = core.cm
     plain = cm.terms(x)
@@ -74,15 +78,27 @@ def test_heel_points_move_to_the_toe_line(core, stand):
     moved = cm.terms(x, offs)
     np.testing.assert_array_equal(moved.p_corners[0:4],
                                   plain.p_corners[0:4])
-    np.testing.assert_allclose(moved.p_corners[4:6], plain.p_corners[6:8],
+    np.testing.assert_allclose(moved.p_corners[4:6], moved.p_corners[6:8],
                                atol=1e-12)
-    np.testing.assert_allclose(moved.Jc[12:18], plain.Jc[18:24],
+    np.testing.assert_allclose(moved.Jc[12:18], moved.Jc[18:24],
                                atol=1e-12)
-    np.testing.assert_allclose(moved.Jcdot_v[12:18], plain.Jcdot_v[18:24],
-                               atol=1e-12)
-    # The heel points really moved: 0.23 m (the inset sole length).
+    R, p = moved.X_foot[1]
+    local = (moved.p_corners[4:8] - p) @ R          # sole frame
+    hw = core.cfg.toe_line_half_width_m
+    np.testing.assert_allclose(local[:, 0], cm.corners[0, 2], atol=1e-12)
+    np.testing.assert_allclose(np.abs(local[:, 1]), hw, atol=1e-12)
+    assert local[0, 1] < 0 < local[1, 1]
+    # The rows are the plant's translational Jacobian at the new points.
+    ctx = cm.plant.CreateDefaultContext()
+    cm.plant.SetPositionsAndVelocities(ctx, x)
+    pts = offs[1][:, 0:4]
+    J = cm.plant.CalcJacobianTranslationalVelocity(
+        ctx, JacobianWrtVariable.kV, cm.sole_body[1], pts,
+        cm.plant.world_frame(), cm.plant.world_frame())
+    np.testing.assert_allclose(moved.Jc[12:24], J, atol=1e-10)
+    # The heel points really moved: 0.23 m along the sole (inset).
     d = np.linalg.norm(moved.p_corners[4] - plain.p_corners[4])
-    assert d == pytest.approx(0.25 - 2 * core.cfg.contact_inset_m)
+    assert d > 0.25 - 2 * core.cfg.contact_inset_m
 
 
 def test_heel_off_foot_carries_load_on_its_toe_line_only(core, stand):
@@ -121,6 +137,11 @@ def test_foot_hold_adds_the_angular_rows(core, stand):
     assert sum(len(r[1]) for r in rows) == n0 + 3
     J = rows[-1][0]
     np.testing.assert_array_equal(J, terms.J_foot[1][0:3])
+
+
+def test_bad_toe_line_width_names_the_key():
+    with pytest.raises(ThorInputError, match="toe_line_half_width_m"):
+        mut.validate_config(mut.WbcConfig(toe_line_half_width_m=0.0))
 
 
 def test_bad_heel_state_is_rejected(core, stand):

@@ -241,6 +241,14 @@ class WbcConfig:
             sole corners (virtual toe/heel contacts, Sec. 3.7), so the
             optimized CoP keeps a margin from the edge where the foot would
             start to tip (1 cm).
+        toe_line_half_width_m: a foot on its toe line (the toe-off of
+            Sec. 3.5.2, ``TaskReferences.heel_contacts``) has its contact
+            points this far either side of the sole's centre line (m).
+            0.03: at the sole corners' 0.06 (1 cm inset) the QP put a
+            pivoting foot's whole load on one toe point and the pitched
+            sole, touching along its toe edge only, rolled about it
+            (ankle roll onto its limit, docs/walking.md); at 0.03 the
+            sole roll stays within 1.5 deg.
         torque_limit_scale: multiplies the joint effort limits of eq. 3.15
             (1; a test sets it below the gravity load).
         actuator_force_limit_n: f_max of the parallel hip/ankle SEAs
@@ -277,6 +285,7 @@ class WbcConfig:
     friction_coefficient: float = 0.6
     joint_range_horizon_s: float = 0.15
     contact_inset_m: float = 0.01
+    toe_line_half_width_m: float = 0.03
     torque_limit_scale: float = 1.0
     actuator_force_limit_n: float = 2225.0
     dcm_kp: list[float] = dc.field(default_factory=lambda: [2.5, 2.5, 7.5])
@@ -313,6 +322,11 @@ def validate_config(cfg: WbcConfig) -> WbcConfig:
     if not (0 <= cfg.contact_inset_m < 0.06):
         raise ThorInputError("controller.contact_inset_m must be in [0, "
                              f"0.06), got {cfg.contact_inset_m!r}")
+    if not (isinstance(cfg.toe_line_half_width_m, (int, float))
+            and 0 < cfg.toe_line_half_width_m <= 0.07):
+        raise ThorInputError("controller.toe_line_half_width_m must be in "
+                             f"(0, 0.07], got "
+                             f"{cfg.toe_line_half_width_m!r}")
     nonneg("torque_limit_scale", cfg.torque_limit_scale)
     pos("actuator_force_limit_n", cfg.actuator_force_limit_n)
     nonneg("dcm_integral_limit", cfg.dcm_integral_limit)
@@ -1125,6 +1139,9 @@ class WbcCore:
                 # Each heel point onto the toe line at its own y: heel
                 # right -> toe right, heel left -> toe left.
                 pts[k][0, heel] = base[0, toe]
+                # The toe line's ends closer to the centre line.
+                pts[k][1, :] = np.sign(pts[k][1, :]) * min(
+                    self.cfg.toe_line_half_width_m, abs(base[1, 0]))
             if state == tasks.HEEL_OFF:
                 off[4 * k + np.array(heel)] = True
         return (self.cm.foot_offsets(pts),
