@@ -1,10 +1,9 @@
-# THOR walking on cement with the hardware gait (Secs. 2.5.3, 3.7.2): the
-# step behaviour (Sec. 3.5.2, Fig. 3.4) walks plans/toe_off.yaml (eight
-# 0.175 m steps of 3.5 s, 1.3125 s double support, 0.09 m apex, CoM at
-# 0.80 m), the time-varying DCM plan (Ch. 4) replanned at each touchdown,
-# the whole-body QP (Sec. 3.4) with the Table 3.1 weights and gains and the
-# Sec. 3.7 integral gains.  Ideal joint torques at the 500 Hz bus.
-# Walk another plan with --set controller.behavior.plan=OTHER.yaml.
+# THOR walking with toe-off (Sec. 4.6, Fig. 4.9): the step behaviour walks
+# plans/toe_off.yaml (0.35 m between consecutive footholds, 1.5 s steps
+# with 0.5 s double support), and the trailing foot toes off when its knee
+# or ankle pitch reaches a soft limit (Sec. 3.5.2, docs/walking.md).  The
+# controller block is walk_cement.yaml's but for the plan.  Ideal joint
+# torques at the 500 Hz bus.
 simulation_duration: 10.5
 terrain: !Cement {}
 # Each sole is a compliant pressure patch (docs/terrain.md).

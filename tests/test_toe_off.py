@@ -359,3 +359,16 @@ def test_leg_joint_limit_margin_metric():
     assert name == "r_ankle_pitch"
     assert d == pytest.approx(math.degrees(0.05))
     assert leg_joint_limit_margin(jm, state[:, :0]) == (None, None)
+
+
+def test_controller_block_is_walk_cements_but_the_plan():
+    from thor_drake.scenario import load_scenario
+
+    a = load_scenario(SCENARIO).controller
+    b = load_scenario(CEMENT).controller
+    assert Path(a.behavior.plan) == PLAN
+    import dataclasses
+
+    b = dataclasses.replace(b, behavior=dataclasses.replace(
+        b.behavior, plan=a.behavior.plan))
+    assert a == b

@@ -11,6 +11,12 @@ States (the Fig. 3.4 state machine, updated at the controller rate):
     weight ramps 1 -> 0 (its contact forces are capped, as in the stand
     behaviour's unloading), so the load moves to the stance foot without a
     jump.  A foot that has just landed ramps its weight up over ``load_s``.
+    Reactive toe-off (Sec. 3.5.2): when the trailing foot's measured knee
+    or ankle pitch reaches its soft limit, its heel contact points move to
+    the toe line, then switch off, and the foot pivots about its toe
+    (a pitch reference up to the critical toe pitch, then held); the
+    pivoting foot is no anchor of the state estimator (its
+    ``support_state`` is 0) and its swing starts from the pivoted pose.
 ``single`` (swing of step i)
     The swing foot follows :class:`~thor_drake.control.swing.SwingTrajectory`
     from its lift-off pose to the planned foothold; the stance foot carries
