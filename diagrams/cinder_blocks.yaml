@@ -29,6 +29,10 @@ controller: !WholeBodyQp
     plan: plans/cinder_blocks.yaml
     start_time_s: 1.0
     preview_steps: 3
+    # Sec. 4.6's walk has no toe-off (that is Fig. 4.9's): with the
+    # reactive toe-off on, the left foot pivots as the right foot steps up
+    # onto the 0.15 m block and the robot falls at 5.0 s (torso tilt).
+    toe_off: false
     # Lift first, move at the apex height, then descend: the sole clears
     # the block edges by the plan's swing apex (docs/walking.md).
     swing_lift_fraction: 0.25

@@ -1,7 +1,8 @@
-"""Walking on cement in the style of Figs. 2.17 and 3.9-3.11.
+"""Walking figures: on cement (Figs. 2.17, 3.9-3.11) or over cinder
+blocks (Fig. 4.8).
 
-Runs ``diagrams/walk_cement.yaml`` (the hardware gait: 0.175 m steps of
-3.5 s) and writes to --out-dir:
+By default runs ``diagrams/walk_cement.yaml`` (the hardware gait: 0.175 m
+steps of 3.5 s) and writes to --out-dir:
 
   fig3_9_dcm.png                DCM reference, estimated and true; VRP
   fig3_10_left_foot_force.png   left-foot normal force, QP and F/T
@@ -11,8 +12,18 @@ Runs ``diagrams/walk_cement.yaml`` (the hardware gait: 0.175 m steps of
   walk_metrics.json
   walk.html                     (with --record) standalone Meshcat replay
 
-Usage: python examples/walking_figures.py --out-dir OUT [--plan PLAN.yaml]
-       [--duration S] [--record]
+With ``--fig 4.8`` runs ``diagrams/cinder_blocks.yaml`` (Sec. 4.6: 1.6 s
+steps, 0.32 s double support, blocks 0.075 and 0.15 m tall) and writes
+
+  fig4_8_dcm_vrp.png            x, y, z of the DCM reference, the true
+                                DCM and the plan's VRP, with the soles
+  walk_metrics.json
+
+--scenario walks another scenario with a !Walk behaviour for either set.
+
+Usage: python examples/walking_figures.py --out-dir OUT [--fig 4.8]
+       [--scenario SCENARIO.yaml] [--plan PLAN.yaml] [--duration S]
+       [--record]
 """
 
 import argparse
@@ -23,33 +34,50 @@ from pathlib import Path
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from thor_drake import io  # noqa: E402
-from thor_drake.control.walk_plots import plot_walk, walk_series  # noqa
+from thor_drake.control.walk_plots import (plot_dcm_vrp, plot_walk,  # noqa
+                                           walk_series)
 from thor_drake.errors import ThorInputError  # noqa: E402
 from thor_drake.run import run as run_scenario  # noqa: E402
 from thor_drake.scenario import load_scenario  # noqa: E402
 
-SCENARIO = (Path(__file__).resolve().parents[1] / "diagrams"
-            / "walk_cement.yaml")
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+SCENARIO = DIAGRAMS / "walk_cement.yaml"
+#: The figure sets of --fig and the scenario each walks by default.
+FIGURES = {"cement": SCENARIO, "4.8": DIAGRAMS / "cinder_blocks.yaml"}
 
 
 def run(*, out_dir, plan=None, duration=None, record=False,
-        scenario=SCENARIO) -> dict:
-    """Simulates, then writes the figures and metrics; returns the
+        scenario=None, fig="cement") -> dict:
+    """Simulates, then writes the figures of ``fig`` ("cement": Figs.
+    2.17, 3.9-3.11; "4.8": Fig. 4.8) and the metrics; returns the
     metrics."""
+    if fig not in FIGURES:
+        raise ThorInputError(f"--fig must be one of {sorted(FIGURES)}, "
+                             f"not {fig!r}")
     out_dir = io.make_output_dir(out_dir)
     overrides = [f"controller.behavior.plan={plan}"] if plan else []
-    s = load_scenario(scenario, overrides=overrides)
+    s = load_scenario(scenario or FIGURES[fig], overrides=overrides)
     html = out_dir / "walk.html" if record else None
     result = run_scenario(scenario=s, duration=duration,
                           record=None if html is None else str(html),
                           metrics_path=str(out_dir / "walk_metrics.json"))
-    plot_walk(walk_series(result), out_dir)
+    series = walk_series(result)
+    if fig == "4.8":
+        plot_dcm_vrp(series, out_dir / "fig4_8_dcm_vrp.png")
+    else:
+        plot_walk(series, out_dir)
     return result.metrics
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out-dir", required=True, help="output folder")
+    p.add_argument("--fig", choices=sorted(FIGURES), default="cement",
+                   help="cement: Figs. 2.17, 3.9-3.11 on walk_cement.yaml "
+                   "(default); 4.8: Fig. 4.8 on cinder_blocks.yaml")
+    p.add_argument("--scenario", default=None,
+                   help="another walking scenario (default the figure "
+                   "set's)")
     p.add_argument("--plan", default=None,
                    help="another footstep plan (default the scenario's)")
     p.add_argument("--duration", type=float, default=None,
@@ -59,7 +87,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     try:
         m = run(out_dir=args.out_dir, plan=args.plan,
-                duration=args.duration, record=args.record)
+                duration=args.duration, record=args.record,
+                scenario=args.scenario, fig=args.fig)
     except ThorInputError as e:
         print(f"walking_figures: error: {e}", file=sys.stderr)
         return 2

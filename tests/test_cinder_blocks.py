@@ -147,6 +147,7 @@ def test_scenario_settings(scenario, plan):
     assert c.rate_hz == 200.0
     assert c.dcm_kp == [2.0, 2.0, 2.0] and c.dcm_ki == [0.3, 0.3, 0.3]
     assert c.behavior.preview_steps == 3
+    assert c.behavior.toe_off is False and Walk().toe_off is True
     assert type(scenario.actuation).__name__ == "IdealActuation"
     assert isinstance(scenario.terrain, CinderBlocks)
     assert {b.height for b in scenario.terrain.blocks} == {0.075, 0.15}
@@ -357,3 +358,77 @@ def test_cinder_block_walk(walk, scenario):
             p, yaw = soles[i][k]
             d = float(_sole_distance(edges, p, yaw).min())
             assert d >= CLEARANCE_M, (e["index"], float(t[i]), d)
+
+
+@pytest.mark.slow
+def test_cinder_block_dcm_and_vrp(walk, scenario, plan, tmp_path):
+    """Fig. 4.8 from the same run: the reference VRP's x, y are the
+    eCMP's and lie on the stance sole over the middle 70% of each single
+    support; its z rides on the stance foothold: the steps after a
+    replan with the same rise from the previous stance have the same
+    profile above their stance sole, so the VRP climbs by the blocks'
+    0.15 m (steps 2 and 5) and 0.075 m (steps 3 and 4); the reference and
+    the true DCM sit the plan's 0.85 m above the stance sole over each
+    single support; the true DCM tracks the reference within the run's
+    dcm_error_max (the series are the metric's), below the walking
+    acceptance of docs/walking.md (max < 60 mm, RMS < 20 mm)."""
+    from thor_drake.control.walk_plots import (plot_dcm_vrp,
+                                               stance_sole_height,
+                                               walk_series)
+
+    m = walk.metrics
+    s = walk_series(walk)
+    t, ts = s["t"], s["t_state"]
+    h = plan.single_support_com_height_m
+    assert s["com_height"] == h
+    # On the DCM plan (to the last touchdown) the VRP is the eCMP raised.
+    on_plan = t < m["steps"][-1]["touchdown_s"]
+    np.testing.assert_allclose(s["vrp_ref"][0:2, on_plan],
+                               s["ecmp"][0:2, on_plan], atol=1e-12)
+    zs = stance_sole_height(s)
+    profiles, levels = [], []
+    for e in m["steps"]:
+        k = 1 - cv.FEET.index(e["foot"])       # the stance foot
+        lo, hi = e["lift_off_s"], e["touchdown_s"]
+        ss = (ts >= lo) & (ts < hi)
+        z_stance = float(np.median(s["soles"][k, 2, ss]))
+        levels.append(z_stance)
+        # The stance sole is the single-support stance of the series.
+        assert np.nanmax(np.abs(zs[ss] - z_stance)) < 0.005, e["index"]
+        # The VRP on the stance sole, middle 70% of the swing.
+        a, b = (lo + f * (hi - lo) for f in MIDDLE)
+        w = (t >= a) & (t <= b)
+        j = np.minimum(np.searchsorted(ts, t[w]), len(ts) - 1)
+        rel = s["vrp_ref"][0:2, w] - s["soles"][k, 0:2][:, j]
+        assert np.all((rel[0] >= SOLE_HEEL_X_M) & (rel[0] <= SOLE_TOE_X_M)
+                      & (np.abs(rel[1]) <= SOLE_HALF_WIDTH_M)), e["index"]
+        # The DCM, reference and true, h above the stance sole.
+        for key, tk in (("dcm_ref", t), ("dcm_true", ts)):
+            sel = (tk >= lo) & (tk < hi)
+            dz = float(np.median(s[key][2, sel])) - z_stance - h
+            assert abs(dz) < 0.02, (e["index"], key, dz)
+        # The VRP's height above the stance sole, 0.15-1.05 s after
+        # lift-off (each single support lasts about 1.2 s).
+        tau = lo + np.arange(0.15, 1.05, 0.01)
+        profiles.append(np.interp(tau, t, s["vrp_ref"][2]) - z_stance)
+    # The stance levels: ground, ground, the 0.075 m block, 0.15, 0.15.
+    np.testing.assert_allclose(levels, [0.0, 0.0, 0.075, 0.15, 0.15],
+                               atol=0.005)
+    for i, j in ((1, 4), (2, 3)):
+        assert np.abs(profiles[i] - profiles[j]).max() < 0.005, (i, j)
+    # The VRP z itself climbs by the block heights with the footholds.
+    tau = np.arange(0.15, 1.05, 0.01)
+    vz = [np.interp(e["lift_off_s"] + tau, t, s["vrp_ref"][2])
+          for e in m["steps"]]
+    assert np.abs(vz[4] - vz[1] - 0.15).max() < 0.01
+    assert np.abs(vz[3] - vz[2] - 0.075).max() < 0.01
+    # Tracking: the true DCM against the reference (held).
+    steady = ts >= scenario.metrics.settle_time_s
+    j = np.searchsorted(t, ts, side="right") - 1
+    err = np.linalg.norm(s["dcm_true"] - s["dcm_ref"][:, j], axis=0)
+    assert np.all(err[steady] <= m["dcm_error_max_m"] + 1e-12)
+    assert err[steady].max() == pytest.approx(m["dcm_error_max_m"],
+                                              abs=1e-9)
+    assert m["dcm_error_max_m"] < 0.06 and m["dcm_error_rms_m"] < 0.02
+    out = plot_dcm_vrp(s, tmp_path / "fig4_8_dcm_vrp.png")
+    assert out.stat().st_size > 1000

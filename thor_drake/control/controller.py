@@ -144,7 +144,8 @@ def add_whole_body_controller(builder, station, info, scenario):
     lg = LogVectorOutput(beh.GetOutputPort("support_state"), builder, period)
     lg.set_name("log_support")
     if isinstance(cfg.behavior, Walk):
-        for port in ("ecmp_reference", "walk_status"):
+        for port in ("ecmp_reference", "vrp_reference",
+                     "walk_status"):
             lg = LogVectorOutput(beh.GetOutputPort(port), builder, period)
             lg.set_name(f"log_{port}")
         for port, name in (("joint_torque_feedforward", "log_wbc_tau"),

@@ -391,6 +391,7 @@ class StepBehavior(LeafSystem):
         - support_state     (2, contact weights [left, right])
         - dcm_reference     (3)
         - ecmp_reference    (3, the plan's eCMP: the CoP reference)
+        - vrp_reference     (3, the plan's VRP, Sec. 4.5)
         - walk_status       (3: [mode index in MODES, step, replans])
     """
 
@@ -481,6 +482,12 @@ class StepBehavior(LeafSystem):
         self.DeclareVectorOutputPort(
             "ecmp_reference", 3,
             lambda c, o: o.SetFromVector(self._ecmp_ref(
+                self._get(c), c.get_time())),
+            prerequisites_of_calc={self.all_state_ticket(),
+                                   self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "vrp_reference", 3,
+            lambda c, o: o.SetFromVector(self._vrp_ref(
                 self._get(c), c.get_time())),
             prerequisites_of_calc={self.all_state_ticket(),
                                    self.time_ticket()})
@@ -733,6 +740,19 @@ class StepBehavior(LeafSystem):
             s0 = st.sub.steps[0]
             tau = min(tau, s0.start_s + s0.duration_s)
         return st.traj.sample(tau)["ecmp"]
+
+    def _vrp_ref(self, st: WalkState, t: float):
+        """The plan's VRP at t (the eCMP's time, Fig. 4.8); off the plan
+        (standing, final, safe) the VRP of the DCM reference,
+        xi_r - xi_dot_r / (omega - omega_dot / omega) (eq. 4.8)."""
+        if st.traj is None or st.mode not in ("double", "single"):
+            dcm, dcm_dot, om, omd = self._dcm_ref(st, t)
+            return dcm - dcm_dot / (om - omd / om)
+        tau = t - st.t0
+        if st.mode == "single":
+            s0 = st.sub.steps[0]
+            tau = min(tau, s0.start_s + s0.duration_s)
+        return st.traj.sample(tau)["vrp"]
 
     def support(self, st: WalkState, t: float) -> np.ndarray:
         w = np.ones(2)

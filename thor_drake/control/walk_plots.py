@@ -1,10 +1,13 @@
-"""Walking figures from a finished run (Figs. 2.17, 3.9-3.11 on cement).
+"""Walking figures from a finished run (Figs. 2.17, 3.9-3.11 on cement,
+Fig. 4.8 over cinder blocks).
 
 :func:`walk_series` collects, from the loggers of a run with the step
 behaviour, the DCM reference and estimate, the VRP command, the plan's
-eCMP, the optimized and the F/T-measured CoP, the optimized and measured
-left-foot force, the hip yaw and roll torques (commanded and applied) and
-the support state; :func:`plot_walk` draws
+VRP and eCMP, the optimized and the F/T-measured CoP, the optimized and
+measured left-foot force, the hip yaw and roll torques (commanded and
+applied), the true sole positions and the support state;
+:func:`plot_dcm_vrp` draws Fig. 4.8 (x, y, z of the DCM reference, the
+true DCM and the VRP reference, with the soles) and :func:`plot_walk`
 
 * ``fig2_17``: hip yaw and roll torques of both legs, the whole-body
   controller's feedforward command and the station's torque estimate;
@@ -12,6 +15,8 @@ the support state; :func:`plot_walk` draws
 * ``fig3_10``: left-foot vertical force, optimized (QP) and measured (F/T);
 * ``fig3_11``: CoP reference (eCMP), optimized and measured CoP (x, y).
 """
+
+from pathlib import Path
 
 import numpy as np
 
@@ -37,14 +42,21 @@ def walk_series(result) -> dict:
     station's ``joint_torque_estimated`` (ideal actuation: the torque
     applied to the joint; SEAs: the load-cell estimate), rows in
     :data:`HIP_YAW_ROLL_JOINTS` order, each positive about its joint axis
-    (conventions: yaw +z, roll +x of the parent frame)."""
+    (conventions: yaw +z, roll +x of the parent frame).  ``vrp_ref``
+    (on ``t``) is the DCM plan's VRP (the behaviour's ``vrp_reference``),
+    ``vrp`` the tracking law's command (eq. 3.19); ``soles`` (2, 3, N on
+    ``t_state``) the true left and right sole-bottom positions;
+    ``com_height`` the plan's single-support CoM height above the support
+    foot (m)."""
     from thor_drake.control.walk_metrics import (measured_cop,
                                                  sole_load_below_sensor)
     from thor_drake.metrics import true_dcm
+    from thor_drake.model import SOLE_DEPTH
 
     built, ctx = result.built, result.context
     d = built.diagram
-    if _find(d, "step_behavior") is None:
+    beh = _find(d, "step_behavior")
+    if beh is None:
         from thor_drake.errors import ThorInputError
 
         raise ThorInputError("walking figures need a scenario with "
@@ -52,6 +64,7 @@ def walk_series(result) -> dict:
     wl = _find(d, "log_wbc").FindLog(ctx)
     t, W = wl.sample_times(), wl.data()
     ecmp = _find(d, "log_ecmp_reference").FindLog(ctx).data()
+    vrp_ref = _find(d, "log_vrp_reference").FindLog(ctx).data()
     sup = _find(d, "log_support").FindLog(ctx).data()
     F = _find(d, "log_wbc_forces").FindLog(ctx).data()
     hips = [cv.CONTROLLED_JOINTS.index(j) for j in HIP_YAW_ROLL_JOINTS]
@@ -69,17 +82,24 @@ def walk_series(result) -> dict:
     logs = [built.loggers[f"wrench_{f}"].FindLog(ctx).data()
             for f in cv.FEET]
     cop_meas = np.full((2, len(ts)), np.nan)
+    sole_p = np.zeros((2, 3, len(ts)))
     fz_meas = np.zeros(len(ts))
     for i in range(len(ts)):
         plant.SetPositionsAndVelocities(pc, X[:, i])
         X_soles = [plant.EvalBodyPoseInWorld(pc, b) for b in soles]
+        for k, X_s in enumerate(X_soles):
+            # The sole bottom: SOLE_DEPTH below the sole body's origin.
+            sole_p[k, :, i] = (X_s.translation()
+                               - SOLE_DEPTH * X_s.rotation().matrix()[:, 2])
         cop, _, ground = measured_cop((logs[0][:, i], logs[1][:, i]),
                                       X_soles, load)
         fz_meas[i] = ground[0][5]
         if cop is not None:
             cop_meas[:, i] = cop
     return {"t": t, "dcm_ref": W[0:3], "dcm_est": W[3:6], "vrp": W[6:9],
-            "cop_opt": W[9:11], "ecmp": ecmp, "support": sup,
+            "vrp_ref": vrp_ref, "cop_opt": W[9:11], "ecmp": ecmp,
+            "support": sup, "soles": sole_p,
+            "com_height": beh.plan.single_support_com_height_m,
             "fz_left_opt": F[0:12].reshape(4, 3, -1)[:, 2].sum(0),
             "t_state": ts, "dcm_true": dcm_true, "cop_measured": cop_meas,
             "fz_left_measured": fz_meas, "tau_hip_commanded": tau_cmd,
@@ -161,6 +181,68 @@ def plot_walk(series: dict, out_dir) -> list:
     plt.close(fig)
     paths.append(_plot_hip_torques(s, out_dir / "fig2_17_hip_torques.png"))
     return paths
+
+
+def stance_sole_height(series: dict) -> np.ndarray:
+    """The true stance sole's height (m) on ``t_state`` in single support
+    (the foot whose support weight is not 0), NaN in double support."""
+    s = series
+    j = np.clip(np.searchsorted(s["t"], s["t_state"], side="right") - 1,
+                0, len(s["t"]) - 1)
+    w = s["support"][:, j]
+    single = np.min(w, axis=0) <= 0.0
+    k = np.argmax(w, axis=0)
+    z = s["soles"][k, 2, np.arange(len(k))]
+    return np.where(single, z, np.nan)
+
+
+def plot_dcm_vrp(series: dict, path):
+    """Fig. 4.8: x, y and z of the reference DCM, the true DCM and the
+    plan's VRP, with the true soles (x, y; in z the stance sole's height
+    plus the plan's single-support CoM height, where the VRP and the DCM
+    ride in single support); grey: single support.  Writes ``path``;
+    returns it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from thor_drake.io import make_output_dir, save_figure_atomic
+
+    s = series
+    path = Path(path)
+    make_output_dir(path.parent)
+    h = s["com_height"]
+    # The controller's first tick logs at one period: skip the zeros.
+    t, ok = s["t"], s["t"] > 0.0
+    ts = s["t_state"]
+    stance_z = stance_sole_height(s)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for a, ax in enumerate(axes):
+        _shade_single_support(ax, s)
+        if a < 2:
+            for k, (side, ls) in enumerate((("left", "-"),
+                                            ("right", ":"))):
+                ax.plot(ts, s["soles"][k, a], ls, color="0.45", lw=0.9,
+                        label=f"{side} sole")
+        else:
+            ax.plot(ts, stance_z + h, color="0.45", lw=2.0,
+                    label=f"stance sole + {h:g} m")
+        ax.plot(t[ok], s["dcm_ref"][a, ok], "k--", label="DCM reference")
+        ax.plot(ts, s["dcm_true"][a], "C0", lw=1.0, label="DCM true")
+        ax.plot(t[ok], s["vrp_ref"][a, ok], "C3", lw=1.0,
+                label="VRP reference")
+        ax.set_ylabel(f"{'xyz'[a]} (m)")
+        if a != 1:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                      fontsize=8)
+    axes[0].set_title("Fig. 4.8: DCM and VRP while walking (grey: single "
+                      "support)")
+    axes[2].set_xlabel("t (s)")
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _plot_hip_torques(s, path):
