@@ -3,8 +3,10 @@
 Fast checks of the layout (every foothold on one level, clear of the
 block edges), of the lift-first swing against the block edges and of the
 ``swing_collisions`` metric on synthetic contact logs; one slow system
-test walks the scenario and checks the walk, the swing collisions and the
-true soles' clearance of the block edges.
+run of the scenario (a module fixture) for two tests: the walk, the swing
+collisions and the true soles' clearance of the block edges; the Fig. 4.8
+series (the DCM reference, the true DCM and the VRP reference against the
+footholds).
 """
 
 import math
