@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "thor_drake.actuation.joint_commands",
     "thor_drake.control.commands",
     "thor_drake.world.probe",
+    "thor_drake.sweep",
 ]
 
 EXIT_INPUT_ERROR = 2

@@ -1,0 +1,575 @@
+"""``thor-drake sweep``: the sweep file, its cases, bisection, failures,
+resuming and the outputs.
+
+Most tests replace the simulation by :func:`fake_run`, a function of the
+overrides with a known answer (a push survives below a limit that depends
+on its direction), so the grid, random, bisection, failure and resume
+logic is checked exactly and fast; the scenario files are still loaded
+and checked as in a real sweep.  One test runs two short real runs
+end to end."""
+
+import csv
+import json
+import math
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from thor_drake import cli
+from thor_drake import sweep as mut
+from thor_drake.errors import ThorInputError
+
+REPO = Path(__file__).resolve().parent.parent
+STAND = REPO / "diagrams" / "stand.yaml"
+STAND_DOUBLE = REPO / "diagrams" / "stand_double.yaml"
+WALK = REPO / "diagrams" / "walk_cement.yaml"
+
+#: The fake robot's largest survived force (N) pushed along +x; along
+#: direction angle a it survives LIMIT_X * (1 + 0.5 cos a) / 1.5.
+LIMIT_X = 150.0
+
+
+def fake_limit(direction_xy) -> float:
+    a = math.atan2(direction_xy[1], direction_xy[0])
+    return LIMIT_X * (1 + 0.5 * math.cos(a)) / 1.5
+
+
+def fake_run(spec):
+    """Falls when the push force exceeds :func:`fake_limit`; raises for
+    terrain.friction 0.3; its process dies for friction 0.2 (exit code 3)
+    and 0.1 (SIGKILL); sleeps for 0.05 (timeout tests)."""
+    o = dict(spec["overrides"])
+    friction = o.get("terrain.friction")
+    if friction == 0.3:
+        raise RuntimeError("the contact solver diverged")
+    if friction == 0.2:
+        os._exit(3)
+    if friction == 0.1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    if friction == 0.05:
+        time.sleep(60)
+    f = o.get("push.force_n", [0.0, 0.0, 0.0])
+    mag = math.hypot(f[0], f[1])
+    fell = mag > 0 and mag > fake_limit(f)
+    CALLS.append(spec["id"])
+    return {"fell": fell, "sim_time_s": spec["duration_s"],
+            "push_force_norm_n": mag, "steps": [{"index": 0}],
+            "seed_seen": o.get("random_seed")}
+
+
+#: Ids of the runs fake_run ran in this process (inline executor).
+CALLS = []
+
+
+class Interrupt(Exception):
+    pass
+
+
+def write_sweep(tmp_path, text, name="sweep.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def stand_sweep(tmp_path, body, scenario=STAND):
+    return write_sweep(tmp_path, f"scenario: {scenario}\nduration_s: 0.3\n"
+                       "fixed:\n  metrics.settle_time_s: 0.1\n"
+                       "  push.time_s: 0.1\n" + body)
+
+
+def run_inline(path, out, run_fn=fake_run):
+    return mut.run_sweep(path, out, executor=mut.InlineExecutor(run_fn),
+                         progress=False)
+
+
+@pytest.fixture(autouse=True)
+def _clear_calls():
+    CALLS.clear()
+
+
+# ---------------------------------------------------------------------------
+# The sweep file and its cases
+# ---------------------------------------------------------------------------
+def test_grid_is_every_combination_with_the_fixed_keys(tmp_path):
+    path = stand_sweep(tmp_path, """\
+axes:
+  push.force_n: [[80.0, 0.0, 0.0], [0.0, 60.0, 0.0]]
+  terrain.friction: [0.5, 0.7, 0.9]
+""")
+    plan = mut.plan_sweep(path)
+    assert len(plan.cases) == 6
+    combos = {(tuple(c.overrides["push.force_n"]),
+               c.overrides["terrain.friction"]) for c in plan.cases}
+    assert combos == {(f, mu) for f in [(80.0, 0.0, 0.0), (0.0, 60.0, 0.0)]
+                      for mu in (0.5, 0.7, 0.9)}
+    assert all(c.overrides["push.time_s"] == 0.1 for c in plan.cases)
+    assert plan.duration_s == 0.3 and plan.success == "not_fell"
+    ids = {plan.run_spec(c.overrides)["id"] for c in plan.cases}
+    assert len(ids) == 6
+
+
+def test_scenario_path_is_relative_to_the_sweep_file(tmp_path):
+    sub = tmp_path / "a" / "b"
+    sub.mkdir(parents=True)
+    (tmp_path / "a" / "s.yaml").write_text(STAND.read_text())
+    path = write_sweep(sub, "scenario: ../s.yaml\nduration_s: 0\n")
+    plan = mut.plan_sweep(path)
+    assert plan.scenario_path == (tmp_path / "a" / "s.yaml").resolve()
+    # The same sweep one folder higher does not find it.
+    path = write_sweep(tmp_path / "a", "scenario: ../s.yaml\n")
+    with pytest.raises(ThorInputError, match="file not found"):
+        mut.plan_sweep(path)
+
+
+def test_push_keys_create_the_push_block():
+    """stand.yaml has no push: setting push.* creates one with the
+    defaults for the keys not set."""
+    from thor_drake.scenario import Push, load_scenario
+
+    assert load_scenario(STAND).push is None
+    s = load_scenario(STAND, overrides=[
+        mut.override_text("push.force_n", [80.0, 0.0, 0.0])])
+    assert s.push.force_n == [80.0, 0.0, 0.0]
+    assert s.push.duration_s == Push().duration_s
+
+
+@pytest.mark.parametrize("text, key", [
+    ("axis:\n  terrain.friction: [0.5]\n", "'axis'"),
+    ("random: {seed: 0, cout: 3}\n", "'random.cout'"),
+    ("bisect: {key: push.force_n, hihg: 3}\n", "'bisect.hihg'"),
+    ("random: {axes: {terrain.friction: {uniforme: [0, 1]}}}\n",
+     "'random.axes.terrain.friction.uniforme'"),
+])
+def test_unknown_sweep_key_is_an_error_naming_it(tmp_path, text, key):
+    path = stand_sweep(tmp_path, text)
+    with pytest.raises(ThorInputError, match="unknown key " + key):
+        mut.load_sweep(path)
+
+
+@pytest.mark.parametrize("section", [
+    "axes:\n  push.forse_n: [[1.0, 0.0, 0.0]]\n",
+    "random: {axes: {push.forse_n: {choice: [[1.0, 0.0, 0.0]]}}}\n",
+    "bisect: {key: push.forse_n, direction: [1, 0, 0], low: 0, high: 9, "
+    "tolerance: 1}\n",
+])
+def test_typo_in_a_scenario_key_fails_before_any_run(tmp_path, capsys,
+                                                      section):
+    path = stand_sweep(tmp_path, section)
+    out = tmp_path / "out"
+    with pytest.raises(ThorInputError, match="unknown key 'push.forse_n'"):
+        run_inline(path, out)
+    assert CALLS == [] and not out.exists()
+    code = cli.main(["sweep", str(path), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INPUT_ERROR
+    assert err.startswith("thor-drake: error: ") and "push.forse_n" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+#: The fixed block of most sweeps below.
+FIXED = "fixed: {metrics.settle_time_s: 0.1, push.time_s: 0.1}\n"
+
+
+@pytest.mark.parametrize("body, message", [
+    (FIXED + "axes:\n  terrain.friction: [0.5, abc]\n",
+     "axes.terrain.friction: terrain.friction: expected a number"),
+    (FIXED + "axes:\n  initial.crouch_rad: [0.5, 2.0]\n",
+     "axes.initial.crouch_rad: initial.crouch_rad must be in"),
+    (FIXED + "axes:\n  terrain.friction: []\n",
+     "axes.terrain.friction: needs at least one value"),
+    ("fixed: {metrics.settle_time_s: 0.1, push.force_n: [50.0, 0, 0]}\n"
+     "axes:\n  push.time_s: [0.1, 0.3]\n", "would never act"),
+    (FIXED + "axes:\n  push.time_s: [0.1]\n",
+     "fixed 'push.time_s' and axes 'push.time_s' set the same"),
+    (FIXED + "axes:\n  push: [abc]\n", "set the same scenario field"),
+    (FIXED + "random: {axes: {terrain.friction: {uniform: [1, 0]}}}\n",
+     "low <= high"),
+    (FIXED + "random: {axes: {terrain.friction: {uniform: [0, 1], "
+     "choice: [1]}}}\n", "exactly one of"),
+    (FIXED + "bisect: {key: push.force_n, low: 0, high: 9, tolerance: 1}"
+     "\n", "bisect: push.force_n: expected a list"),
+    (FIXED + "bisect: {key: push.force_n, direction: [0, 0, 0], high: 9}"
+     "\n", "must not be zero"),
+    (FIXED + "bisect: {key: push.force_n, direction: [1, 0], high: 9}\n",
+     "bisect: push.force_n must be"),
+    (FIXED + "bisect: {key: push.force_n, direction: [1, 0, 0], high: "
+     "4000, tolerance: 0.01}\n", "tolerance must be >="),
+    (FIXED + "success: walk_completed\n",
+     "needs a scenario with behavior: !Walk"),
+    (FIXED + "success: fell\n", "success must be one of"),
+])
+def test_bad_values_fail_up_front(tmp_path, body, message):
+    path = write_sweep(tmp_path, f"scenario: {STAND}\nduration_s: 0.3\n"
+                       + body)
+    with pytest.raises(ThorInputError, match=message):
+        mut.plan_sweep(path)
+
+
+def test_duration_too_short_for_the_metrics_is_an_error(tmp_path):
+    path = write_sweep(tmp_path, f"scenario: {STAND}\nduration_s: 0.3\n")
+    with pytest.raises(ThorInputError, match="duration_s 0.3 s is shorter "
+                       "than metrics.settle_time_s"):
+        mut.plan_sweep(path)
+
+
+def test_random_samples_are_seeded_and_the_same_in_every_cell(tmp_path):
+    body = """\
+axes:
+  terrain.friction: [0.5, 0.9]
+random:
+  seed: {seed}
+  count: 5
+  axes:
+    initial.crouch_rad: {{uniform: [0.4, 0.6]}}
+    random_seed: {{integers: [0, 2]}}
+    plant.contact_model: {{choice: [point, hydroelastic_with_fallback]}}
+"""
+    plan = mut.plan_sweep(stand_sweep(tmp_path, body.format(seed=7)))
+    assert len(plan.cases) == 10
+    by_cell = {}
+    for c in plan.cases:
+        by_cell.setdefault(c.cell, []).append(c.sample_params)
+    assert by_cell[0] == by_cell[1]
+    samples = by_cell[0]
+    assert all(0.4 <= s["initial.crouch_rad"] <= 0.6 for s in samples)
+    assert all(s["random_seed"] in (0, 1, 2) for s in samples)
+    assert all(s["plant.contact_model"] in
+               ("point", "hydroelastic_with_fallback") for s in samples)
+    assert len({s["initial.crouch_rad"] for s in samples}) == 5
+    again = mut.plan_sweep(stand_sweep(tmp_path, body.format(seed=7)))
+    assert [c.sample_params for c in again.cases] == \
+        [c.sample_params for c in plan.cases]
+    other = mut.plan_sweep(stand_sweep(tmp_path, body.format(seed=8)))
+    assert [c.sample_params for c in other.cases] != \
+        [c.sample_params for c in plan.cases]
+
+
+# ---------------------------------------------------------------------------
+# Bisection
+# ---------------------------------------------------------------------------
+DIRECTIONS = [[1, 0, 0], [1, 1, 0], [0, 1, 0], [-1, 1, 0], [-1, 0, 0],
+              [-1, -1, 0], [0, -1, 0], [1, -1, 0]]
+
+
+def bisect_sweep(tmp_path, low=0.0, high=400.0, tol=5.0,
+                 directions=DIRECTIONS):
+    return write_sweep(tmp_path, f"""\
+scenario: {STAND}
+duration_s: 0.3
+fixed:
+  metrics.settle_time_s: 0.1
+  push.time_s: 0.1
+  push.duration_s: 0.2
+bisect:
+  key: push.force_n
+  directions: {json.dumps(directions)}
+  low: {low}
+  high: {high}
+  tolerance: {tol}
+""")
+
+
+def test_bisection_brackets_the_limit_per_direction(tmp_path):
+    out = tmp_path / "out"
+    summary = run_inline(bisect_sweep(tmp_path), out)
+    cases = summary["cases"]
+    assert len(cases) == 8
+    for c, d in zip(cases, DIRECTIONS):
+        true = fake_limit(d)
+        lo, hi = c["bracket"]
+        assert c["status"] == "bracketed"
+        assert lo <= true < hi and hi - lo <= 5.0
+        assert c["limit"] == lo
+        assert c["limit_impulse_ns"] == pytest.approx(0.2 * lo)
+        norm = math.hypot(d[0], d[1])
+        assert c["direction"][:2] == pytest.approx([d[0] / norm,
+                                                    d[1] / norm])
+    # The zero push is the same run for every direction: run once.
+    assert len(CALLS) == len(set(CALLS))
+    assert sum(c["probes"] for c in cases) == len(CALLS) + 7
+    assert (out / "limits.png").exists()
+    assert (out / "limits_polar.png").exists()
+    rows = list(csv.DictReader(open(out / "runs.csv")))
+    assert len(rows) == sum(c["probes"] for c in cases)
+    assert {r["kind"] for r in rows} == {"bisect"}
+
+
+def test_bisection_ends_survived_high_or_failed_low(tmp_path):
+    # Along +x the limit is 150 N: 100-140 all survive, 200-300 all fail.
+    s = run_inline(bisect_sweep(tmp_path, 100, 140, 5, [[1, 0, 0]]),
+                   tmp_path / "a")
+    (c,) = s["cases"]
+    assert c["status"] == "survived_high" and c["limit"] == 140
+    assert c["probes"] == 2
+    s = run_inline(bisect_sweep(tmp_path, 200, 300, 5, [[1, 0, 0]]),
+                   tmp_path / "b")
+    (c,) = s["cases"]
+    assert c["status"] == "failed_low" and c["limit"] is None
+    assert c["probes"] == 1
+    # One direction: no polar plot.
+    assert not (tmp_path / "b" / "limits_polar.png").exists()
+
+
+def test_bisection_of_a_scalar_key(tmp_path):
+    path = write_sweep(tmp_path, f"""\
+scenario: {STAND}
+duration_s: 0.3
+fixed:
+  metrics.settle_time_s: 0.1
+  push.time_s: 0.1
+  push.force_n: [1.0, 0.0, 0.0]
+bisect: {{key: push.duration_s, low: 0.01, high: 1.0, tolerance: 0.01}}
+""")
+
+    s = run_inline(path, tmp_path / "out", run_fn=duration_run)
+    (c,) = s["cases"]
+    lo, hi = c["bracket"]
+    assert lo <= 0.37 < hi and hi - lo <= 0.01
+
+
+def duration_run(spec):
+    o = dict(spec["overrides"])
+    return {"fell": o["push.duration_s"] > 0.37}
+
+
+# ---------------------------------------------------------------------------
+# Failures, crashes, resuming
+# ---------------------------------------------------------------------------
+def test_a_failed_run_is_a_recorded_result(tmp_path):
+    path = stand_sweep(tmp_path, """\
+axes:
+  terrain.friction: [0.3, 0.8]
+  push.force_n: [[100.0, 0.0, 0.0], [200.0, 0.0, 0.0]]
+""")
+    out = tmp_path / "out"
+    summary = run_inline(path, out)
+    assert summary["runs"] == 4 and summary["errors"] == 2
+    rows = json.loads((out / "runs.json").read_text())
+    bad = [r for r in rows if r["terrain.friction"] == 0.3]
+    assert all(r["status"] == "error" and r["success"] is None
+               and "contact solver diverged" in r["error"] for r in bad)
+    good = {tuple(r["push.force_n"]): r for r in rows
+            if r["terrain.friction"] == 0.8}
+    assert good[(100.0, 0.0, 0.0)]["success"] is True
+    assert good[(200.0, 0.0, 0.0)]["success"] is False
+    assert good[(100.0, 0.0, 0.0)]["fell"] is False
+    # Scalars only: the list-valued "steps" metric is not a column.
+    assert "steps" not in good[(100.0, 0.0, 0.0)]
+    cells = {(c["params"]["terrain.friction"],
+              c["params"]["push.force_n"][0]): c for c in summary["cells"]}
+    assert cells[(0.3, 100.0)]["errors"] == 1
+    assert cells[(0.3, 100.0)]["success_rate"] is None
+    assert cells[(0.8, 100.0)]["success_rate"] == 1.0
+    md = (out / "summary.md").read_text()
+    assert "| 0.3 | [100, 0, 0] | 0 | 0 | - | [-, -] | 1 |" in md
+    assert (out / "success_rate.png").exists()
+    with open(out / "runs.csv") as f:
+        text = f.read()
+    assert "contact solver diverged" in text
+
+
+def test_crashed_and_hung_processes_are_recorded(tmp_path):
+    path = stand_sweep(tmp_path, """\
+run_timeout_s: 5
+axes:
+  terrain.friction: [0.2, 0.1, 0.05, 0.8]
+""")
+    out = tmp_path / "out"
+    ex = mut.ProcessExecutor(2, mut.RunStore(out).dir, fake_run)
+    summary = mut.run_sweep(path, out, executor=ex, progress=False)
+    rows = {r["terrain.friction"]: r for r in
+            json.loads((out / "runs.json").read_text())}
+    assert rows[0.2]["error"] == "the run's process exited with code 3"
+    assert rows[0.1]["error"] == "the run's process was killed by SIGKILL"
+    assert rows[0.05]["error"] == "timed out after 5 s (run_timeout_s)"
+    assert rows[0.8]["status"] == "ok" and rows[0.8]["success"] is True
+    assert summary["errors"] == 3
+    assert not list(out.glob("runs/.*"))      # no result files left
+
+
+def interrupting_run(spec):
+    if len(CALLS) == 3:
+        raise KeyboardInterrupt
+    return fake_run(spec)
+
+
+def test_an_interrupted_sweep_resumes_without_redoing_runs(tmp_path):
+    path = stand_sweep(tmp_path, """\
+axes:
+  push.force_n: [[50.0, 0.0, 0.0], [120.0, 0.0, 0.0], [180.0, 0.0, 0.0]]
+random: {seed: 1, count: 2, axes: {random_seed: {integers: [0, 9]}}}
+""")
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        run_inline(path, out, run_fn=interrupting_run)
+    first = list(CALLS)
+    assert len(first) == 3
+    assert sorted(p.stem for p in (out / "runs").glob("*.json")) == \
+        sorted(first)
+    assert not (out / "summary.json").exists()
+    CALLS.clear()
+    summary = run_inline(path, out)
+    assert len(CALLS) == 3 and not set(CALLS) & set(first)
+    # The same summary as a sweep run in one go.
+    CALLS.clear()
+    fresh = run_inline(path, tmp_path / "fresh")
+    assert len(CALLS) == 6
+    strip = ("sweep",)
+    assert {k: v for k, v in summary.items() if k not in strip} == \
+        {k: v for k, v in fresh.items() if k not in strip}
+    # A damaged run file is run again, the others reused.
+    victim = next((out / "runs").glob("*.json"))
+    victim.write_text("{not json")
+    CALLS.clear()
+    run_inline(path, out)
+    assert CALLS == [victim.stem]
+
+
+def test_run_ids_hash_the_scenario_text_and_duration(tmp_path):
+    (tmp_path / "s.yaml").write_text(STAND.read_text())
+    body = ("scenario: s.yaml\nduration_s: {d}\nfixed:\n"
+            "  metrics.settle_time_s: 0.1\n")
+    a = mut.plan_sweep(write_sweep(tmp_path, body.format(d=0.3)))
+    b = mut.plan_sweep(write_sweep(tmp_path, body.format(d=0.4)))
+    ida = a.run_spec(a.cases[0].overrides)["id"]
+    assert ida != b.run_spec(b.cases[0].overrides)["id"]
+    (tmp_path / "s.yaml").write_text(STAND.read_text() + "random_seed: 1\n")
+    c = mut.plan_sweep(write_sweep(tmp_path, body.format(d=0.3)))
+    assert ida != c.run_spec(c.cases[0].overrides)["id"]
+
+
+# ---------------------------------------------------------------------------
+# Statistics and success
+# ---------------------------------------------------------------------------
+def test_wilson_interval():
+    # Wilson (1927) score interval, 8 of 10: [0.4902, 0.9433].
+    lo, hi = mut.wilson_interval(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-4)
+    assert hi == pytest.approx(0.9433, abs=1e-4)
+    lo, hi = mut.wilson_interval(0, 20)
+    assert lo == 0.0 and hi == pytest.approx(0.1611, abs=1e-4)
+    lo, hi = mut.wilson_interval(20, 20)
+    assert hi == 1.0 and lo == pytest.approx(0.8389, abs=1e-4)
+    assert all(math.isnan(x) for x in mut.wilson_interval(0, 0))
+
+
+def test_success_criteria():
+    def rec(**m):
+        return {"status": "ok", "metrics": m}
+
+    assert mut.succeeded(rec(fell=False), "not_fell") is True
+    assert mut.succeeded(rec(fell=True), "not_fell") is False
+    assert mut.succeeded({"status": "error", "metrics": None},
+                         "not_fell") is None
+    walk = dict(fell=False, steps_planned=9)
+    assert mut.succeeded(rec(**walk, steps_completed=9), "walk_completed")
+    assert not mut.succeeded(rec(**walk, steps_completed=8),
+                             "walk_completed")
+    push = dict(fell=False, dcm_recovered=True)
+    assert mut.succeeded(rec(**push, dcm_recovery_time_s=1.9),
+                         "push_recovered")
+    assert not mut.succeeded(rec(**push, dcm_recovery_time_s=2.1),
+                             "push_recovered")
+
+
+def test_auto_success_is_walk_completed_for_a_walk(tmp_path):
+    plan = mut.plan_sweep(write_sweep(tmp_path, f"scenario: {WALK}\n"
+                                      "duration_s: 0\n"))
+    assert plan.success == "walk_completed"
+    plan = mut.plan_sweep(write_sweep(tmp_path, f"scenario: "
+                                      f"{STAND_DOUBLE}\nduration_s: 0\n"))
+    assert plan.success == "not_fell"
+
+
+# ---------------------------------------------------------------------------
+# Ray, the CLI, the shipped example, a real run
+# ---------------------------------------------------------------------------
+def _ray_installed():
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(_ray_installed(), reason="Ray is installed")
+def test_ray_missing_is_an_input_error(tmp_path, capsys):
+    path = stand_sweep(tmp_path, "axes:\n  terrain.friction: [0.8]\n")
+    code = cli.main(["sweep", str(path), "--out", str(tmp_path / "o"),
+                     "--ray", "local"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INPUT_ERROR
+    assert "--ray needs the Ray package" in err and "[cluster]" in err
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _ray_installed(), reason="Ray is not installed")
+def test_ray_runs_the_same_cases(tmp_path):
+    path = stand_sweep(tmp_path, """\
+axes:
+  terrain.friction: [0.3, 0.8]
+  push.force_n: [[100.0, 0.0, 0.0], [200.0, 0.0, 0.0]]
+""")
+    local = run_inline(path, tmp_path / "local")
+    ex = mut.RayExecutor("local", 1, fake_run)
+    remote = mut.run_sweep(path, tmp_path / "ray", executor=ex,
+                           progress=False)
+    assert remote["cells"] == local["cells"]
+
+
+def test_workers_must_be_positive(tmp_path, capsys):
+    path = stand_sweep(tmp_path, "axes:\n  terrain.friction: [0.8]\n")
+    code = cli.main(["sweep", str(path), "--out", str(tmp_path / "o"),
+                     "--workers", "0"])
+    assert code == cli.EXIT_INPUT_ERROR
+    assert "--workers must be an integer" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("path", sorted(
+    (REPO / "diagrams" / "sweeps").glob("*.yaml")), ids=lambda p: p.name)
+def test_shipped_sweeps_check(path, capsys):
+    assert cli.main(["sweep", str(path), "--out", "unused", "--dry-run",
+                     "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["cases"] >= 1 and not Path("unused").exists()
+
+
+def test_the_example_sweep_bisects_eight_push_directions():
+    plan = mut.plan_sweep(REPO / "diagrams" / "sweeps" /
+                          "stand_double_push_directions.yaml")
+    assert plan.bisect.key == "push.force_n" and len(plan.cases) == 8
+    angles = sorted(round(math.degrees(math.atan2(c.direction[1],
+                                                  c.direction[0])))
+                    for c in plan.cases)
+    assert angles == [-135, -90, -45, 0, 45, 90, 135, 180]
+
+
+def test_two_real_runs_end_to_end(tmp_path, capsys):
+    """Two 0.3 s runs of stand.yaml in worker processes, one at a time,
+    through the CLI: unpushed it stands, a 200 N s push (no balance
+    control) topples it; a second call reuses both runs."""
+    path = stand_sweep(tmp_path, """\
+axes:
+  push.force_n: [[0.0, 0.0, 0.0], [2000.0, 0.0, 0.0]]
+""")
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--workers",
+                     "1", "--json"]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert "sweep: 2/2 runs (0 reused, 0 errors)" in captured.err
+    assert summary["runs"] == 2 and summary["errors"] == 0
+    rows = list(csv.DictReader(open(out / "runs.csv")))
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert all(float(r["sim_time_s"]) == pytest.approx(0.3) for r in rows)
+    assert all(float(r["total_mass_kg"]) > 50 for r in rows)
+    assert [(r["fell"], r["success"]) for r in rows] == [
+        ("False", "True"), ("True", "False")]
+    assert rows[1]["push.force_n"] == "[2000.0, 0.0, 0.0]"
+    cell = summary["cells"]
+    assert [c["success_rate"] for c in cell] == [1.0, 0.0]
+    assert cli.main(["sweep", str(path), "--out", str(out), "--json"]) == 0
+    assert "(2 reused, 0 errors)" in capsys.readouterr().err
