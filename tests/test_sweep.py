@@ -369,6 +369,14 @@ axes:
     with open(out / "runs.csv") as f:
         text = f.read()
     assert "contact solver diverged" in text
+    # Again: the runs that raised are kept (the same input raises
+    # again), unless asked to retry them.
+    CALLS.clear()
+    run_inline(path, out)
+    assert CALLS == []
+    mut.run_sweep(path, out, executor=mut.InlineExecutor(counting_run),
+                  progress=False, retry_errors=True)
+    assert sorted(CALLS) == sorted(r["run_id"] for r in bad)
 
 
 def test_crashed_and_hung_processes_are_recorded(tmp_path):
@@ -387,7 +395,22 @@ axes:
     assert rows[0.05]["error"] == "timed out after 5 s (run_timeout_s)"
     assert rows[0.8]["status"] == "ok" and rows[0.8]["success"] is True
     assert summary["errors"] == 3
+    assert rows[0.2]["error_kind"] == rows[0.1]["error_kind"] == "crash"
+    assert rows[0.05]["error_kind"] == "timeout"
     assert not list(out.glob("runs/.*"))      # no result files left
+    # Crashes and timeouts may come from the machine: run them again.
+    CALLS.clear()
+    summary = mut.run_sweep(path, out, progress=False,
+                            executor=mut.InlineExecutor(counting_run))
+    assert sorted(CALLS) == sorted(rows[mu]["run_id"]
+                                   for mu in (0.2, 0.1, 0.05))
+    assert summary["errors"] == 0
+
+
+def counting_run(spec):
+    """Stands, whatever the settings; counts its calls."""
+    CALLS.append(spec["id"])
+    return {"fell": False}
 
 
 def interrupting_run(spec):
@@ -507,7 +530,10 @@ def test_ray_missing_is_an_input_error(tmp_path, capsys):
 
 @pytest.mark.slow
 @pytest.mark.skipif(not _ray_installed(), reason="Ray is not installed")
-def test_ray_runs_the_same_cases(tmp_path):
+def test_ray_runs_the_same_cases(tmp_path, monkeypatch):
+    # The Ray workers import fake_run from this file.
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [str(REPO / "tests"), str(REPO), os.environ.get("PYTHONPATH", "")]))
     path = stand_sweep(tmp_path, """\
 axes:
   terrain.friction: [0.3, 0.8]
@@ -518,6 +544,9 @@ axes:
     remote = mut.run_sweep(path, tmp_path / "ray", executor=ex,
                            progress=False)
     assert remote["cells"] == local["cells"]
+    rows = json.loads((tmp_path / "ray" / "runs.json").read_text())
+    assert sum("contact solver diverged" in (r["error"] or "")
+               for r in rows) == 2
 
 
 def test_workers_must_be_positive(tmp_path, capsys):

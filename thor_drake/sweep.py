@@ -553,6 +553,7 @@ def execute(spec: dict, run_fn=None) -> dict:
                       error=None)
     except Exception as e:
         record.update(status="error", metrics=None,
+                      error_kind="exception",
                       error=f"{type(e).__name__}: {e}",
                       traceback=traceback.format_exc(limit=8))
     record["wall_s"] = time.perf_counter() - start
@@ -567,11 +568,14 @@ def _child(spec, run_fn, result_path):
     write_json(result_path, execute(spec, run_fn))
 
 
-def error_record(spec: dict, message: str, wall_s: float = 0.0) -> dict:
+def error_record(spec: dict, message: str, wall_s: float = 0.0, *,
+                 kind: str = "crash") -> dict:
+    """The record of a run that gave no result: ``kind`` "crash" (its
+    process or worker died) or "timeout"."""
     return {"id": spec["id"], "overrides": spec["overrides"],
             "duration_s": spec["duration_s"], "scenario": spec["scenario"],
             "status": "error", "metrics": None, "error": message,
-            "wall_s": wall_s}
+            "error_kind": kind, "wall_s": wall_s}
 
 
 def _exit_text(code) -> str:
@@ -667,7 +671,9 @@ class ProcessExecutor:
                 message = (f"timed out after {spec['timeout_s']:g} s "
                            "(run_timeout_s)" if timed_out
                            else _exit_text(p.exitcode))
-                record = error_record(spec, message, now - start)
+                record = error_record(
+                    spec, message, now - start,
+                    kind="timeout" if timed_out else "crash")
             out.append((spec, record))
         return out
 
@@ -730,14 +736,13 @@ class RayExecutor:
                 try:
                     record = self.ray.get(ref)
                 except Exception as e:   # task or worker died
-                    record = error_record(
-                        spec, f"{type(e).__name__}: {e}".splitlines()[0],
-                        now - start)
+                    record = error_record(spec, _ray_error_text(e),
+                                          now - start)
             elif spec.get("timeout_s") and now - start >= spec["timeout_s"]:
                 self.ray.cancel(ref, force=True)
                 record = error_record(
                     spec, f"timed out after {spec['timeout_s']:g} s "
-                    "(run_timeout_s)", now - start)
+                    "(run_timeout_s)", now - start, kind="timeout")
             else:
                 continue
             del self.running[ref]
@@ -748,6 +753,17 @@ class RayExecutor:
         for ref in self.running:
             self.ray.cancel(ref, force=True)
         self.running.clear()
+        self.ray.shutdown()
+
+
+def _ray_error_text(e) -> str:
+    """The type and the last line of a Ray error (its cause), without
+    terminal colour codes."""
+    import re
+
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(e))
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return f"{type(e).__name__}: {lines[-1] if lines else ''}"
 
 
 # ---------------------------------------------------------------------------
@@ -764,7 +780,13 @@ class RunStore:
     def path(self, ident) -> Path:
         return self.dir / f"{ident}.json"
 
-    def load(self, ident) -> Optional[dict]:
+    def load(self, ident, *, retry_errors=False) -> Optional[dict]:
+        """The finished run ``ident``, or None to run it (again).
+
+        A run that crashed or timed out is run again (the cause may have
+        been the machine: an interrupt, memory); one that raised is kept
+        (the same input raises again) unless ``retry_errors``.
+        """
         path = self.path(ident)
         if not path.exists():
             return None
@@ -772,7 +794,12 @@ class RunStore:
             record = json.loads(path.read_text())
         except (OSError, ValueError):
             return None          # a damaged file: run it again
-        return record if record.get("id") == ident else None
+        if record.get("id") != ident:
+            return None
+        if record.get("status") != "ok" and (
+                retry_errors or record.get("error_kind") != "exception"):
+            return None
+        return record
 
     def save(self, record: dict) -> None:
         from thor_drake.io import write_json
@@ -910,8 +937,10 @@ class Progress:
         self.stream.flush()
 
 
-def execute_plan(plan: Plan, out, executor, *, progress=None):
-    """Runs every case of ``plan`` not already in ``out``/runs.
+def execute_plan(plan: Plan, out, executor, *, progress=None,
+                 retry_errors=False):
+    """Runs every case of ``plan`` not already in ``out``/runs
+    (:meth:`RunStore.load`).
 
     Returns:
         The case objects (``_SingleRun`` or ``_Bisect``), each with its
@@ -927,7 +956,7 @@ def execute_plan(plan: Plan, out, executor, *, progress=None):
             spec = task.next_run()
             if spec is None:
                 return
-            record = store.load(spec["id"])
+            record = store.load(spec["id"], retry_errors=retry_errors)
             if record is not None:
                 if spec["id"] not in queued:
                     queued.add(spec["id"])
@@ -990,6 +1019,7 @@ def _row(plan, case, record, kind, value=None):
     row["status"] = record["status"]
     row["success"] = succeeded(record, plan.success)
     row["error"] = record.get("error")
+    row["error_kind"] = record.get("error_kind")
     row["wall_s"] = record.get("wall_s")
     for k, v in sorted((record.get("metrics") or {}).items()):
         if _scalar(v) and k not in row:
@@ -1162,8 +1192,10 @@ def write_plots(summary, out: Path) -> list:
                 j = a0.index(c["params"][axes[0]])
                 if c["success_rate"] is not None:
                     grid[i, j] = c["success_rate"]
-                ax.text(j, i, f"{c['successes']}/{c['runs']}",
-                        ha="center", va="center", fontsize=8)
+                text = f"{c['successes']}/{c['runs']}"
+                if c["errors"]:
+                    text += f"\n{c['errors']} errors"
+                ax.text(j, i, text, ha="center", va="center", fontsize=8)
             im = ax.imshow(grid, origin="lower", vmin=0, vmax=1,
                            cmap="RdYlGn", aspect="auto")
             fig.colorbar(im, ax=ax, label="success rate")
@@ -1259,7 +1291,7 @@ def write_results(plan: Plan, tasks, out) -> dict:
 
 
 def run_sweep(path, out, *, workers=None, ray=None, executor=None,
-              run_fn=None, progress=True) -> dict:
+              run_fn=None, progress=True, retry_errors=False) -> dict:
     """Plans, runs (resuming from ``out``) and summarizes a sweep.
 
     Args:
@@ -1272,6 +1304,8 @@ def run_sweep(path, out, *, workers=None, ray=None, executor=None,
         run_fn: the function that runs one spec (default
             :func:`simulate`); must be importable by the workers.
         progress: print the progress line on stderr.
+        retry_errors: run again the runs in ``out`` that raised (those
+            that crashed or timed out are always run again).
 
     Returns:
         The summary (also in ``out``/summary.json).
@@ -1290,7 +1324,8 @@ def run_sweep(path, out, *, workers=None, ray=None, executor=None,
                                        store.dir, run_fn)
     bar = Progress(plan.max_runs(), executor.slots,
                    exact=plan.bisect is None) if progress else None
-    tasks = execute_plan(plan, out, executor, progress=bar)
+    tasks = execute_plan(plan, out, executor, progress=bar,
+                         retry_errors=retry_errors)
     if bar:
         bar.total = bar.done
         bar.show(final=True)
@@ -1317,6 +1352,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run the cases as Ray tasks on this cluster "
                    "address, or 'local' (needs the cluster extra)")
+    p.add_argument("--retry-errors", action="store_true",
+                   help="run again the runs in DIR that raised an error "
+                   "(runs that crashed or timed out always run again)")
     p.add_argument("--dry-run", action="store_true",
                    help="check the sweep and list its cases; run nothing")
     p.add_argument("--json", action="store_true",
@@ -1343,8 +1381,14 @@ def _sweep(args) -> int:
             for c in plan.cases:
                 print("  " + _case_text(c))
         return 0
-    summary = run_sweep(args.sweep, args.out, workers=args.workers,
-                        ray=args.ray)
+    try:
+        summary = run_sweep(args.sweep, args.out, workers=args.workers,
+                            ray=args.ray, retry_errors=args.retry_errors)
+    except KeyboardInterrupt:
+        print(f"thor-drake: sweep interrupted; the finished runs are in "
+              f"{Path(args.out) / 'runs'}, and the same command resumes",
+              file=sys.stderr)
+        raise
     if args.json:
         json.dump(summary, sys.stdout, indent=2, sort_keys=True)
         print()
