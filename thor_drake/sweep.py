@@ -203,6 +203,8 @@ class Case:
         sample_params: {key: value} drawn for it.
         direction: the unit bisection direction, or None.
         overrides: every {key: value} of the case but the bisected one.
+        push_duration_s: the case's push duration (s), None without a
+            push (turns a bisected push force into an impulse).
     """
     index: int
     cell: int
@@ -216,7 +218,19 @@ class Case:
 
 @dc.dataclass
 class Plan:
-    """A loaded, checked sweep: every case, ready to run."""
+    """A loaded, checked sweep: every case, ready to run.
+
+    Attributes:
+        sweep: the sweep file's content.
+        sweep_path: the sweep file.
+        scenario_path: the scenario file (absolute).
+        scenario_sha256: hash of its text (part of every run id).
+        duration_s: simulated time of each run (s).
+        success: the criterion, "auto" resolved.
+        cells: the grid cells, {key: value} each.
+        cases: every :class:`Case`.
+        bisect: the bisection, or None.
+    """
     sweep: Sweep
     sweep_path: Path
     scenario_path: Path
@@ -1031,8 +1045,9 @@ def _nan_to_none(x):
     return None if isinstance(x, float) and math.isnan(x) else x
 
 
-def summarize(plan: Plan, tasks) -> dict:
-    """runs (rows), cells (success rates), cases (bisection limits)."""
+def summarize(plan: Plan, tasks) -> tuple:
+    """(summary, rows): the summary with the cells' success rates or the
+    bisection cases' limits, and one row per run."""
     rows, cells = [], []
     for ci, params in enumerate(plan.cells):
         cells.append({"cell": ci, "params": params, "runs": 0,
