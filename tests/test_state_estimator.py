@@ -193,3 +193,160 @@ def test_estimator_nan_injection(cm):
     sim.AdvanceTo(0.019)
     assert np.all(np.isfinite(est.GetOutputPort("state_estimated").Eval(
         ctx)))
+
+
+def _fixed_estimator(cm, config):
+    """The estimator with noise-free sensors of the robot at its start
+    pose, both soles carrying 300 N."""
+    est = mut.StateEstimator(config=config, controller_model=cm)
+    ctx = est.CreateDefaultContext()
+    x_true = cm.default_state()
+    est.GetInputPort("joint_position_measured").FixValue(ctx, x_true[cm.qi])
+    for name, n in (("joint_velocity_estimated", 30),
+                    ("imu_angular_velocity", 3), ("qdd_optimized", 36)):
+        est.GetInputPort(name).FixValue(ctx, np.zeros(n))
+    est.GetInputPort("imu_orientation").FixValue(ctx, [1.0, 0, 0, 0])
+    est.GetInputPort("support_state").FixValue(ctx, [1.0, 1.0])
+    for f in ("left", "right"):
+        est.GetInputPort(f"foot_wrench_{f}").FixValue(
+            ctx, [0, 0, 0, 0, 0, 300.0])
+    return est, ctx, x_true
+
+
+@pytest.mark.parametrize("gate", [True, False])
+def test_rebounding_sole_is_latched_where_it_lands(cm, gate):
+    """A sole the behaviour counts as in contact rebounds (its F/T force
+    drops to zero) and comes down elsewhere: with the force gate the
+    estimate holds on the other foot meanwhile and latches the sole where
+    it lands, so the pelvis estimate stays true; without the gate the sole
+    keeps its old anchors and the estimate moves by half the offset."""
+    from pydrake.systems.analysis import Simulator
+
+    cfg = mut.KalmanEstimator(contact_force_on_n=50.0 if gate else 0.0)
+    est, ctx, x_true = _fixed_estimator(cm, cfg)
+    sim = Simulator(est, ctx)
+    sim.AdvanceTo(0.02)
+    pelvis = slice(cm.base_q + 4, cm.base_q + 7)
+    x = est.GetOutputPort("state_estimated").Eval(ctx)
+    np.testing.assert_allclose(x[pelvis], x_true[pelvis], atol=1e-9)
+    # Rebound: no load on the left sole while its leg moves (the sole
+    # lands ~1 cm away, still level: hip, knee and ankle pitch changes
+    # that sum to zero).
+    est.GetInputPort("foot_wrench_left").FixValue(ctx, np.zeros(6))
+    q = x_true[cm.qi].copy()
+    from thor_drake import conventions as cv
+
+    for name, dq in (("l_hip_pitch", -0.02), ("l_knee_pitch", 0.03),
+                     ("l_ankle_pitch", -0.01)):
+        q[cv.CONTROLLED_JOINTS.index(name)] += dq
+    est.GetInputPort("joint_position_measured").FixValue(ctx, q)
+    sim.AdvanceTo(0.04)
+    est.GetInputPort("foot_wrench_left").FixValue(
+        ctx, [0, 0, 0, 0, 0, 300.0])
+    sim.AdvanceTo(0.06)
+    x = est.GetOutputPort("state_estimated").Eval(ctx)
+    err = np.linalg.norm(x[pelvis] - x_true[pelvis])
+    if gate:
+        assert err < 1e-9
+    else:
+        assert err > 2e-3
+
+
+def test_force_gate_hysteresis_and_fallback(cm):
+    est, ctx, _ = _fixed_estimator(cm, mut.KalmanEstimator(
+        contact_force_on_n=50.0, contact_force_off_n=20.0))
+    g = est._force_gate
+    need = est._rest_ticks                # 10 ticks of 2 ms
+    for fz, prev, count, want in (
+            (60.0, 0, need - 1, True), (60.0, 0, need - 2, False),
+            (40.0, 0, need, False), (40.0, 1, 0, True), (19.0, 1, 0, False),
+            (float("nan"), 1, 0, False)):
+        est.GetInputPort("foot_wrench_left").FixValue(
+            ctx, [0, 0, 0, 0, 0, fz])
+        on, _ = g(ctx, [prev, 1], counts=[count, 0, count, 0])
+        assert bool(on[0]) is want, (fz, prev, count)
+    # A sole that turns does not count up.
+    est.GetInputPort("foot_wrench_left").FixValue(
+        ctx, [0, 0, 0, 0, 0, 60.0])
+    on, counts = g(ctx, [0, 1], still=[False, True],
+                   counts=[need - 1, 0, need - 1, 0])
+    assert not on[0] and counts[0] == 0 and counts[2] == need
+    # ... until it has been loaded for rest_timeout_s.
+    late = est._timeout_ticks - 1
+    on, _ = g(ctx, [0, 1], still=[False, True], counts=[0, 0, late, 0])
+    assert on[0]
+    # Gate off: every foot passes whatever its force.
+    est2, ctx2, _ = _fixed_estimator(cm, mut.KalmanEstimator(
+        contact_force_on_n=0.0))
+    est2.GetInputPort("foot_wrench_left").FixValue(ctx2, np.zeros(6))
+    assert est2._force_gate(ctx2, [0, 0])[0].all()
+
+
+def test_level_latch_gives_the_sole_its_lowest_height():
+    p_rel = np.array([[-0.09, -0.07, -0.8], [-0.09, 0.07, -0.8],
+                      [0.16, -0.07, -0.796], [0.16, 0.07, -0.796]])
+    pelvis = np.array([0.1, 0.0, 0.8])
+    flat = mut.latch_corners(pelvis, p_rel, level_max=0.01)
+    np.testing.assert_allclose(flat[:, 2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(flat[:, :2], (pelvis + p_rel)[:, :2])
+    # Off, or a sole more tilted than the limit: latched as it is.
+    for level_max in (0.0, 0.003):
+        raw = mut.latch_corners(pelvis, p_rel, level_max=level_max)
+        np.testing.assert_allclose(raw, pelvis + p_rel)
+
+
+@pytest.mark.parametrize("key, value", [
+    ("contact_force_on_n", -1.0), ("contact_force_off_n", float("nan")),
+    ("contact_force_off_n", 60.0), ("level_latch_max_m", -0.01),
+    ("rest_rate_rad_s", -1.0), ("rest_filter_s", 0.0),
+    ("rest_timeout_s", 0.0)])
+def test_bad_force_gate_settings_are_input_errors(key, value):
+    from thor_drake.errors import ThorInputError
+
+    cfg = mut.KalmanEstimator(**{key: value})
+    with pytest.raises(ThorInputError, match=key):
+        mut.validate_fault_injection(cfg)
+
+
+def test_turning_sole_enters_the_estimate_once_at_rest(cm):
+    """A loaded sole that still turns (a toe-first landing whose heel comes
+    down) stays out of eq. 3.27 until it has stopped, and is latched
+    then."""
+    from pydrake.systems.analysis import Simulator
+
+    from thor_drake import conventions as cv
+
+    est, ctx, x_true = _fixed_estimator(cm, mut.KalmanEstimator())
+    sim = Simulator(est, ctx)
+    sim.AdvanceTo(0.02)
+    est.GetInputPort("foot_wrench_left").FixValue(ctx, np.zeros(6))
+    sim.AdvanceTo(0.03)
+    flags = lambda: ctx.get_discrete_state(est._flags).get_value()  # noqa
+    assert flags()[3] == 0.0
+    est.GetInputPort("foot_wrench_left").FixValue(
+        ctx, [0, 0, 0, 0, 0, 300.0])
+    q = x_true[cm.qi].copy()
+    i = cv.CONTROLLED_JOINTS.index("l_ankle_pitch")
+    t = 0.03
+    for _ in range(30):                 # 0.5 rad/s for 60 ms
+        q[i] += 0.5 * 0.002
+        est.GetInputPort("joint_position_measured").FixValue(ctx, q)
+        t += 0.002
+        sim.AdvanceTo(t)
+        assert flags()[3] == 0.0, t
+    sim.AdvanceTo(t + 0.2)              # at rest: in
+    assert flags()[3] == 1.0
+    # Without the rest check it enters at once.
+    est2, ctx2, _ = _fixed_estimator(cm, mut.KalmanEstimator(
+        rest_rate_rad_s=0.0))
+    sim2 = Simulator(est2, ctx2)
+    sim2.AdvanceTo(0.02)
+    est2.GetInputPort("foot_wrench_left").FixValue(ctx2, np.zeros(6))
+    sim2.AdvanceTo(0.03)
+    est2.GetInputPort("foot_wrench_left").FixValue(
+        ctx2, [0, 0, 0, 0, 0, 300.0])
+    q2 = x_true[cm.qi].copy()
+    q2[i] += 0.002
+    est2.GetInputPort("joint_position_measured").FixValue(ctx2, q2)
+    sim2.AdvanceTo(0.036)
+    assert ctx2.get_discrete_state(est2._flags).get_value()[3] == 1.0

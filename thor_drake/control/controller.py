@@ -120,6 +120,9 @@ def add_whole_body_controller(builder, station, info, scenario):
         builder.Connect(station.GetOutputPort(name), est.GetInputPort(name))
     builder.Connect(beh.GetOutputPort("support_state"),
                     est.GetInputPort("support_state"))
+    for f in ("left", "right"):
+        builder.Connect(station.GetOutputPort(f"foot_wrench_{f}"),
+                        est.GetInputPort(f"foot_wrench_{f}"))
     builder.Connect(wbc.GetOutputPort("qdd_optimized"),
                     est.GetInputPort("qdd_optimized"))
     builder.Connect(est.GetOutputPort("state_estimated"),

@@ -82,6 +82,57 @@ class KalmanEstimator:
             150 Hz whole-body controller (Sec. 3.6), so that the
             controller sees the fault whatever the phase of its ticks; set
             it to the controller period when that runs slower.
+        contact_force_on_n: a foot the behaviour counts as in contact
+            enters the kinematic pelvis estimate (eq. 3.27) once its F/T
+            normal force exceeds this (N), and its contact points are
+            latched then (heel-strike).  The behaviour's touchdown fires
+            on the first few newtons (8 N, for latency); through the SEAs
+            a landing sole can still rebound off the ground for a quarter
+            second and come down a few millimetres away, and one latched
+            on first touch carries that offset into every later step.
+            50 N is 8% of THOR's weight and 50x the sensor noise.
+            0 disables the force gate (the behaviour's contact state
+            alone, eq. 3.27 as written).
+        contact_force_off_n: a foot in the estimate leaves it when its
+            normal force falls below this (N) -- a rebound, or the end of
+            the unloading before lift-off -- and is latched anew when it
+            next exceeds ``contact_force_on_n`` (hysteresis).  When no
+            foot the behaviour counts as in contact passes the gate, the
+            behaviour's contact state is used alone.
+        level_latch_max_m: at a latch, when the heights of the sole's
+            contact points spread by less than this (m), give all four the
+            height of the lowest one.  A sole is latched while it lands on
+            its heel or toe edge, the other edge still a few millimetres
+            up; it then comes down flat, and a height latched on the
+            raised edge lifts the pelvis estimate by half the gap for good
+            (2.5 mm per such landing through the SEAs).  A sole latched
+            more tilted than this is latched as it is: levelled, it would
+            pull the estimate down by a quarter of the spread until it
+            lands flat (a 5 cm spread: 24 mm, enough to trip the walk),
+            and such a landing rebounds and is latched anew anyway.  The
+            whole-body controller treats every contact as a flat sole, so
+            levelling assumes what it assumes; 0 (the default) latches
+            each point where it is (eq. 3.27 as written): with
+            ``rest_rate_rad_s`` the sole is latched once it has come to
+            rest, so there is nothing to level.
+        rest_rate_rad_s: a loaded sole enters the estimate only once it
+            has stopped rotating: once its orientation (leg kinematics and
+            the filtered attitude) moves slower than this (rad/s), judged
+            as its distance from a low-passed copy of itself (time
+            constant ``rest_filter_s``) against ``rest_rate_rad_s *
+            rest_filter_s``.  Eq. 3.27 takes the contact points to be at
+            rest; a sole that lands on its toe carries 50 N while its
+            heel is still 1-2 cm up, and latched then it lifts the
+            estimate by 4-8 mm when the heel comes down.  A landing sole
+            turns at 0.3-1 rad/s; a resting one reads about 0.01 rad/s
+            (encoder quantization over the filter's 20 ms).  0 disables
+            the rest check (the force gate alone).
+        rest_filter_s: time constant of the rest check's low-pass (s).
+        rest_timeout_s: a sole loaded above ``contact_force_on_n`` for
+            this long without a break enters the estimate even if it has
+            not come to rest (s): a sole that rocks on after landing must
+            not leave the other one to carry the estimate alone into the
+            next step.  0.2 s is twice the behaviour's load ramp.
     """
     rate_hz: float = 500.0
     joint_accel_std: float = 20.0
@@ -91,6 +142,12 @@ class KalmanEstimator:
     attitude_filter_hz: float = 0.5
     inject_nan_at_s: float = -1.0
     inject_nan_duration_s: float = 1.0 / 150.0
+    contact_force_on_n: float = 50.0
+    contact_force_off_n: float = 20.0
+    level_latch_max_m: float = 0.0
+    rest_rate_rad_s: float = 0.1
+    rest_filter_s: float = 0.02
+    rest_timeout_s: float = 0.2
 
 
 def validate_fault_injection(config: KalmanEstimator) -> None:
@@ -106,6 +163,27 @@ def validate_fault_injection(config: KalmanEstimator) -> None:
             and dur > 0):
         raise ThorInputError(f"{key}inject_nan_duration_s must be > 0, "
                              f"got {dur!r}")
+    on, off = config.contact_force_on_n, config.contact_force_off_n
+    for name, val in (("contact_force_on_n", on),
+                      ("contact_force_off_n", off),
+                      ("level_latch_max_m", config.level_latch_max_m),
+                      ("rest_rate_rad_s", config.rest_rate_rad_s)):
+        if not (isinstance(val, (int, float)) and math.isfinite(val)
+                and val >= 0):
+            raise ThorInputError(f"{key}{name} must be a finite number "
+                                 f">= 0, got {val!r}")
+    if not (isinstance(config.rest_timeout_s, (int, float))
+            and config.rest_timeout_s > 0):
+        raise ThorInputError(f"{key}rest_timeout_s must be > 0, got "
+                             f"{config.rest_timeout_s!r}")
+    tau = config.rest_filter_s
+    if not (isinstance(tau, (int, float)) and math.isfinite(tau)
+            and tau > 0):
+        raise ThorInputError(f"{key}rest_filter_s must be > 0, got {tau!r}")
+    if on > 0 and off > on:
+        raise ThorInputError(
+            f"{key}contact_force_off_n ({off}) must not exceed "
+            f"contact_force_on_n ({on})")
 
 
 def nan_window(config: KalmanEstimator):
@@ -146,6 +224,30 @@ def pelvis_velocity_from_contacts(w_world, p_rel, R_WP, J_P, qdot):
     return np.array([(wz * py - wy * pz - vc[:, 0]).sum(),
                      (wx * pz - wz * px - vc[:, 1]).sum(),
                      (wy * px - wx * py - vc[:, 2]).sum()]) / n
+
+
+def latch_corners(pelvis, p_rel, level_max: float):
+    """World positions of a sole's contact points at heel-strike: the
+    pelvis estimate plus the points' kinematic offsets (world axes); when
+    their heights spread by less than ``level_max`` (m), every point at
+    the height of the lowest one (the sole comes to rest flat on what it
+    touched first)."""
+    a = np.asarray(pelvis, float) + np.asarray(p_rel, float)
+    z = a[:, 2]
+    if z.max() - z.min() < level_max:
+        a[:, 2] = z.min()
+    return a
+
+
+def sole_normals(p_rel):
+    """(6,) unit normals [left; right] of the two soles' contact-point
+    planes, from their (8, 3) positions (world axes, any origin)."""
+    out = np.empty(6)
+    for k in range(2):
+        c = p_rel[4 * k:4 * k + 4]
+        nk = np.cross(c[3] - c[0], c[1] - c[2])
+        out[3 * k:3 * k + 3] = nk / np.linalg.norm(nk)
+    return out
 
 
 def kalman_step(v_prev, u, y, dt, K):
@@ -204,6 +306,10 @@ class StateEstimator(LeafSystem):
         - imu_angular_velocity      (3, AHRS frame)
         - support_state             (2, contact weights [left, right])
         - qdd_optimized             (36, the previous controller tick)
+        - foot_wrench_left          (6, [torque; force] at the F/T
+                                     sensor; optional: unconnected, the
+                                     force gate is off)
+        - foot_wrench_right         (6)
         output_ports:
         - state_estimated  (73: the controller model's [q; v])
     """
@@ -239,11 +345,20 @@ class StateEstimator(LeafSystem):
                         ("imu_orientation", 4), ("imu_angular_velocity", 3),
                         ("support_state", 2), ("qdd_optimized", nv)):
             self._inputs[name] = self.DeclareVectorInputPort(name, n)
+        self._wrench_in = [self.DeclareVectorInputPort(f"foot_wrench_{f}", 6)
+                           for f in ("left", "right")]
         x0 = cm.default_state()
         self._x = self.DeclareDiscreteState(x0)
         self._anchors = self.DeclareDiscreteState(np.zeros(24))
-        # [initialized, left active, right active]
-        self._flags = self.DeclareDiscreteState(3)
+        # [initialized, left active, right active, left loaded, right
+        # loaded] (active: in the pelvis estimate; loaded: the force gate)
+        self._flags = self.DeclareDiscreteState(5)
+        # Low-passed sole normals (world axes) and the ticks each sole has
+        # been still and loaded, for the rest check.
+        self._normals = self.DeclareDiscreteState(10)
+        self._a_rest = 1.0 - math.exp(-self._dt / config.rest_filter_s)
+        self._rest_ticks = max(1, round(config.rest_filter_s / self._dt))
+        self._timeout_ticks = max(1, round(config.rest_timeout_s / self._dt))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort("state_estimated", self._x)
         self.K_joint, self.K_base = self._Kj, self._Kb
@@ -300,6 +415,21 @@ class StateEstimator(LeafSystem):
         p_P, J_P = self._corners_in_pelvis(qj)   # pelvis frame
         p_rel = p_P @ R_WP.T                      # world axes, from pelvis
         active = support > 0.0
+        rest = context.get_discrete_state(self._normals).get_value().copy()
+        n = sole_normals(p_rel)
+        n_f = rest[0:6]
+        n_f = n if flags[0] == 0.0 else n_f + self._a_rest * (n - n_f)
+        still = (np.linalg.norm((n - n_f).reshape(2, 3), axis=1)
+                 < cfg.rest_rate_rad_s * cfg.rest_filter_s)
+        if not cfg.rest_rate_rad_s > 0:
+            still = np.ones(2, bool)
+        rest[0:6] = n_f
+        loaded, rest[6:10] = self._force_gate(context, flags[3:5], still,
+                                              rest[6:10])
+        ds.set_value(self._normals, rest)
+        flags[3:5] = loaded
+        if (active & loaded).any():
+            active = active & loaded
         if flags[0] == 0.0:
             # Start-up: soles level on the ground, pelvis above xy.
             soles = p_rel[active.repeat(4)] if active.any() else p_rel
@@ -309,12 +439,14 @@ class StateEstimator(LeafSystem):
             flags[0] = 1.0
         else:
             pelvis = x_prev[cm.base_q + 4:cm.base_q + 7]
-            pelvis = self._pelvis_from_anchors(anchors, p_rel, flags[1:],
+            pelvis = self._pelvis_from_anchors(anchors, p_rel, flags[1:3],
                                                pelvis)
             for k in range(2):
                 if active[k] and not flags[1 + k]:   # heel-strike: re-latch
-                    anchors[4 * k:4 * k + 4] = pelvis + p_rel[4 * k:4 * k + 4]
-        flags[1:] = active
+                    anchors[4 * k:4 * k + 4] = latch_corners(
+                        pelvis, p_rel[4 * k:4 * k + 4],
+                        cfg.level_latch_max_m)
+        flags[1:3] = active
         pelvis = self._pelvis_from_anchors(anchors, p_rel, active, pelvis)
         # Velocities (eqs. 3.28-3.29), process input = last QP qdd.
         u = np.where(np.isfinite(u), u, 0.0)
@@ -349,6 +481,42 @@ class StateEstimator(LeafSystem):
         ds.set_value(self._x, x)
         ds.set_value(self._anchors, anchors.reshape(-1))
         ds.set_value(self._flags, flags)
+
+    def _force_gate(self, context, loaded_prev, still=(True, True),
+                    counts=(0, 0, 0, 0)):
+        """Per foot: is it on?  On: its F/T normal force above
+        ``contact_force_on_n`` with the sole still, without a break, for
+        the rest check's time constant, or above it for
+        ``rest_timeout_s`` still or not; once on, while above
+        ``contact_force_off_n``.  ``counts``: the ticks each sole has
+        been [still and loaded (2), loaded (2)].  Returns (on (2,) bool,
+        the updated counts).  All on when the gate is off or a wrench
+        port is not connected; a NaN wrench counts as off.  The rest
+        count waits a whole time constant because a sole that has only
+        just started to turn has not yet pulled away from its
+        low-pass."""
+        cfg = self._cfg
+        out = np.ones(2, bool)
+        counts = np.array(counts, float)
+        if not cfg.contact_force_on_n > 0:
+            return out, counts
+        need = self._rest_ticks if cfg.rest_rate_rad_s > 0 else 1
+        for k, port in enumerate(self._wrench_in):
+            if not port.HasValue(context):
+                return np.ones(2, bool), counts
+            fz = float(port.Eval(context)[5])
+            if not math.isfinite(fz):
+                out[k] = False
+                counts[k] = counts[2 + k] = 0
+            elif loaded_prev[k] > 0:
+                out[k] = fz >= cfg.contact_force_off_n
+            else:
+                load = fz > cfg.contact_force_on_n
+                counts[k] = counts[k] + 1 if load and still[k] else 0
+                counts[2 + k] = counts[2 + k] + 1 if load else 0
+                out[k] = (counts[k] >= need
+                          or counts[2 + k] >= self._timeout_ticks)
+        return out, counts
 
     @staticmethod
     def _pelvis_from_anchors(anchors, p_rel, active, fallback):
