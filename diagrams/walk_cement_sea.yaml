@@ -7,7 +7,8 @@
 # (Sec. 3.6.1): the eq. 3.23-3.24 setpoint conditioning (velocity setpoints
 # by leaky integration, alpha = 75) with more inner-loop damping on the
 # legs.  Without it the swing ankle does not hold the sole's orientation
-# (docs/walking.md).  Not yet to the walking figures: docs/walking.md.
+# (docs/walking.md).  It walks to the same acceptance figures as the
+# ideal walk (tests/test_walk_sea.py).
 simulation_duration: 35.0
 plant:
   time_step: 0.0005

@@ -43,6 +43,9 @@ def test_walk_cement_walks_every_step():
     assert m["estimator_drift_m"] < 0.05
     assert m["cop_error_rms_m"] < 0.05
     assert m["late_touchdowns"] == 0
+    # No leg joint within 3 deg of its hard stop (the closing swing's
+    # lower apex, diagrams/plans/walk_cement.yaml).
+    assert m["leg_joint_limit_margin_min_deg"] > 3.0
 
 
 @pytest.mark.slow
