@@ -4,8 +4,10 @@ The acceptance figures of the walking scenarios (docs/walking.md):
 every step walked without a fall, the pelvis within 5 cm of the final
 stance, the DCM error (true DCM against the reference) below 2 cm RMS and
 6 cm peak, touchdowns detected within 60 ms of the true contact and never
-before it.  Plans the controller was not tuned on (seeded random plans
-inside the envelope, a one-step plan) walk too.
+before it (tests/walk_checks.py).  Plans the controller was not tuned on
+are in tests/test_walk_plans.py, the plate and pit in
+tests/test_walk_plate_pit.py, the SEA walk in tests/test_walk_sea.py (one
+file each, so that the suite's workers share them out).
 """
 
 from pathlib import Path
@@ -15,28 +17,17 @@ import pytest
 from thor_drake.cli import main
 from thor_drake.run import run
 from thor_drake.scenario import load_scenario
+from walk_checks import check_walk
 
 ROOT = Path(__file__).resolve().parent.parent
 WALK = ROOT / "diagrams" / "walk_cement.yaml"
-
-
-def _check_walk(m, *, final_tol=0.05):
-    assert not m["fell"], m["fell_reason"]
-    assert m["steps_completed"] == m["steps_planned"], m["steps"]
-    assert m["walk_mode_final"] == "final"
-    assert m["qp_failures"] == 0
-    assert m["final_position_error_m"] < final_tol
-    assert m["dcm_error_rms_m"] < 0.02
-    assert m["dcm_error_max_m"] < 0.06
-    assert m["touchdowns_before_contact"] == 0
-    assert m["touchdown_latency_ms_max"] <= 60.0
 
 
 @pytest.mark.slow
 def test_walk_cement_walks_every_step():
     """walk_cement.yaml: the hardware gait, nine steps on cement."""
     m = run(scenario=load_scenario(WALK)).metrics
-    _check_walk(m)
+    check_walk(m)
     assert m["steps_planned"] == 9
     assert m["distance_m"] == pytest.approx(1.4, abs=0.05)
     assert m["foothold_error_max_m"] < 0.02
@@ -46,35 +37,6 @@ def test_walk_cement_walks_every_step():
     # No leg joint within 3 deg of its hard stop (the closing swing's
     # lower apex, diagrams/plans/walk_cement.yaml).
     assert m["leg_joint_limit_margin_min_deg"] > 3.0
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [11, 12, 13])
-def test_random_plans_walk(seed, tmp_path):
-    """Seeded random plans inside the envelope, with walk_cement's
-    controller block unchanged."""
-    plan = tmp_path / f"plan{seed}.yaml"
-    assert main(["plan", "random", "--seed", str(seed), "--steps", "4",
-                 "--out", str(plan)]) == 0
-    s = load_scenario(WALK, overrides=[f"controller.behavior.plan={plan}"])
-    m = run(scenario=s, duration=1.0 + 4 * 3.6 + 2.0).metrics
-    _check_walk(m)
-
-
-@pytest.mark.slow
-def test_one_step_plan_walks(tmp_path):
-    plan = tmp_path / "one.yaml"
-    plan.write_text(
-        "initial:\n  left_foot: [0.0, 0.095, 0.0, 0.0]\n"
-        "  right_foot: [0.0, -0.095, 0.0, 0.0]\n"
-        "com_height_m: 0.80\nsingle_support_com_height_m: 0.80\n"
-        "final_double_support_s: 1.5\n"
-        "steps:\n  - {foot: right, pose: [0.15, -0.095, 0.0, 0.0], "
-        "duration_s: 3.0, double_support_s: 1.1, swing_apex_m: 0.08}\n")
-    s = load_scenario(WALK, overrides=[f"controller.behavior.plan={plan}"])
-    m = run(scenario=s, duration=6.5).metrics
-    _check_walk(m, final_tol=0.05)
-    assert m["steps_planned"] == 1
 
 
 def test_rejected_plan_fails_before_the_simulation(tmp_path, capsys):
@@ -243,67 +205,6 @@ def test_last_flight_end_ignores_chatter():
     chatter = air | ((t > 0.65) & (t < 0.66))
     assert last_flight_end(t, chatter) == pytest.approx(0.599)
     assert last_flight_end(t, np.zeros_like(t, bool)) == float("inf")
-
-
-PLATE_PIT_PLAN = """\
-initial:
-  left_foot: [0.0, 0.095, 0.0, 0.0]
-  right_foot: [0.0, -0.095, 0.0, 0.0]
-com_height_m: 0.80
-single_support_com_height_m: 0.80
-final_double_support_s: 1.3125
-steps:
-"""
-_STEP = ("  - {{foot: {foot}, pose: [{x}, {y}, 0.0, 0.0], duration_s: 3.5, "
-         "double_support_s: 1.3125, swing_apex_m: 0.09}}\n")
-
-
-@pytest.mark.slow
-def test_plate_and_pit_absent_from_the_plan(tmp_path):
-    """A 3 cm plate under the second foothold and a 3 cm pit under the
-    third, neither in the plan (which puts every foothold at z = 0): the
-    foot lands on the plate early and in the pit late, each step ends at
-    the real contact (detected within 60 ms of it, never before), the
-    schedule of the following steps shifts by the difference, and the walk
-    goes on to its final stance."""
-    feet = [("left", 0.175, 0.095), ("right", 0.35, -0.095),
-            ("left", 0.525, 0.095), ("right", 0.70, -0.095),
-            ("left", 0.875, 0.095), ("right", 0.875, -0.095)]
-    plan = tmp_path / "plate_pit.yaml"
-    plan.write_text(PLATE_PIT_PLAN + "".join(
-        _STEP.format(foot=f, x=x, y=y) for f, x, y in feet))
-    # Each 0.35 x 0.18 m, centred under its sole (the sole centre is
-    # 3.5 cm ahead of the foothold): 5 cm of margin fore and aft, 2 cm
-    # each side, and every other sole of the plan stays clear of both
-    # (a sole half over the pit's rim tips into it, as it should).
-    terrain = ("terrain=!Cement {features: ["
-               "!Plate {center_xy: [0.385, -0.095], size_xy: [0.35, 0.18], "
-               "height: 0.03}, "
-               "!Pit {center_xy: [0.56, 0.095], size_xy: [0.35, 0.18], "
-               "depth: 0.03}]}")
-    s = load_scenario(WALK, overrides=[
-        f"controller.behavior.plan={plan}", terrain])
-    m = run(scenario=s, duration=1.0 + 6 * 3.5 + 2.0).metrics
-    assert not m["fell"], m["fell_reason"]
-    assert m["steps_completed"] == 6, m["steps"]
-    assert m["walk_mode_final"] == "final"
-    assert m["touchdowns_before_contact"] == 0
-    assert m["touchdown_latency_ms_max"] <= 60.0
-    plate, pit = m["steps"][1], m["steps"][2]
-    assert plate["kind"] == "early" and pit["kind"] == "late"
-    # The plate is met before the planned touchdown, the pit floor after.
-    assert plate["touchdown_s"] < plate["planned_touchdown_s"] - 0.05
-    assert pit["touchdown_s"] > pit["planned_touchdown_s"] + 0.05
-    # Each landing is where the sole really is: on the plate, in the pit.
-    assert plate["foothold"][2] == pytest.approx(0.03, abs=0.005)
-    assert pit["foothold"][2] == pytest.approx(-0.03, abs=0.005)
-    # The schedule shifts: each next step is timed from the real
-    # touchdown (3.5 s steps), not from the original timetable.
-    assert pit["planned_touchdown_s"] == pytest.approx(
-        plate["touchdown_s"] + 3.5, abs=0.02)
-    assert m["steps"][3]["planned_touchdown_s"] == pytest.approx(
-        pit["touchdown_s"] + 3.5, abs=0.02)
-    assert m["final_position_error_m"] < 0.05
 
 
 def test_loose_stones_follow_the_walking_plan():
