@@ -350,3 +350,17 @@ def test_turning_sole_enters_the_estimate_once_at_rest(cm):
     est2.GetInputPort("joint_position_measured").FixValue(ctx2, q2)
     sim2.AdvanceTo(0.036)
     assert ctx2.get_discrete_state(est2._flags).get_value()[3] == 1.0
+
+
+def test_sole_normals_are_the_unit_normals_of_the_corner_planes():
+    from pydrake.math import RollPitchYaw
+
+    from thor_drake.model import SOLE_CORNERS
+
+    rng = np.random.default_rng(4)
+    R = RollPitchYaw(0.2, -0.3, 1.0).ToRotationMatrix().matrix()
+    left = (R @ SOLE_CORNERS).T + rng.normal(size=3)
+    right = SOLE_CORNERS.T + rng.normal(size=3)     # level
+    n = mut.sole_normals(np.vstack([left, right]))
+    np.testing.assert_allclose(n[0:3], R[:, 2], atol=1e-12)
+    np.testing.assert_allclose(n[3:6], [0.0, 0.0, 1.0], atol=1e-12)

@@ -242,12 +242,17 @@ def latch_corners(pelvis, p_rel, level_max: float):
 def sole_normals(p_rel):
     """(6,) unit normals [left; right] of the two soles' contact-point
     planes, from their (8, 3) positions (world axes, any origin)."""
-    out = np.empty(6)
-    for k in range(2):
-        c = p_rel[4 * k:4 * k + 4]
-        nk = np.cross(c[3] - c[0], c[1] - c[2])
-        out[3 * k:3 * k + 3] = nk / np.linalg.norm(nk)
-    return out
+    c = np.asarray(p_rel, float).tolist()
+    out = []
+    # The two diagonals of each sole, (3 - 0) x (1 - 2), in plain floats
+    # (numpy's per-call overhead dominates at this size).
+    for k in (0, 4):
+        ax, ay, az = (c[k + 3][i] - c[k][i] for i in range(3))
+        bx, by, bz = (c[k + 1][i] - c[k + 2][i] for i in range(3))
+        nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        r = math.sqrt(nx * nx + ny * ny + nz * nz)
+        out += [nx / r, ny / r, nz / r]
+    return np.array(out)
 
 
 def kalman_step(v_prev, u, y, dt, K):
