@@ -171,30 +171,6 @@ def test_estimator_system_at_rest(cm):
     assert model.nominal_joint_positions().shape == (30,)
 
 
-def test_estimator_nan_injection(cm):
-    from pydrake.systems.analysis import Simulator
-
-    est = mut.StateEstimator(config=mut.KalmanEstimator(inject_nan_at_s=0.01),
-                             controller_model=cm)
-    ctx = est.CreateDefaultContext()
-    x_true = cm.default_state()
-    est.GetInputPort("joint_position_measured").FixValue(ctx, x_true[cm.qi])
-    for name, n in (("joint_velocity_estimated", 30),
-                    ("imu_angular_velocity", 3), ("qdd_optimized", 36)):
-        est.GetInputPort(name).FixValue(ctx, np.zeros(n))
-    est.GetInputPort("imu_orientation").FixValue(ctx, [1.0, 0, 0, 0])
-    est.GetInputPort("support_state").FixValue(ctx, [1.0, 1.0])
-    sim = Simulator(est, ctx)
-    sim.AdvanceTo(0.011)
-    assert np.isnan(est.GetOutputPort("state_estimated").Eval(ctx)).any()
-    # The NaN lasts one 150 Hz controller period, 4 estimator ticks.
-    sim.AdvanceTo(0.017)
-    assert np.isnan(est.GetOutputPort("state_estimated").Eval(ctx)).any()
-    sim.AdvanceTo(0.019)
-    assert np.all(np.isfinite(est.GetOutputPort("state_estimated").Eval(
-        ctx)))
-
-
 def _fixed_estimator(cm, config):
     """The estimator with noise-free sensors of the robot at its start
     pose, both soles carrying 300 N."""
@@ -211,6 +187,24 @@ def _fixed_estimator(cm, config):
         est.GetInputPort(f"foot_wrench_{f}").FixValue(
             ctx, [0, 0, 0, 0, 0, 300.0])
     return est, ctx, x_true
+
+
+def test_estimator_nan_injection(cm):
+    from pydrake.systems.analysis import Simulator
+
+    est, ctx, _ = _fixed_estimator(
+        cm, mut.KalmanEstimator(inject_nan_at_s=0.01))
+    sim = Simulator(est, ctx)
+    sim.AdvanceTo(0.011)
+    assert np.isnan(est.GetOutputPort("state_estimated").Eval(ctx)).any()
+    # The NaN lasts one 150 Hz controller period, 4 estimator ticks.
+    sim.AdvanceTo(0.017)
+    assert np.isnan(est.GetOutputPort("state_estimated").Eval(ctx)).any()
+    sim.AdvanceTo(0.019)
+    assert np.all(np.isfinite(est.GetOutputPort("state_estimated").Eval(
+        ctx)))
+
+
 
 
 @pytest.mark.parametrize("gate", [True, False])

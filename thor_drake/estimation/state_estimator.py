@@ -360,7 +360,7 @@ class StateEstimator(LeafSystem):
         self._flags = self.DeclareDiscreteState(5)
         # Low-passed sole normals (world axes) and the ticks each sole has
         # been still and loaded, for the rest check.
-        self._normals = self.DeclareDiscreteState(10)
+        self._rest = self.DeclareDiscreteState(10)
         self._a_rest = 1.0 - math.exp(-self._dt / config.rest_filter_s)
         self._rest_ticks = max(1, round(config.rest_filter_s / self._dt))
         self._timeout_ticks = max(1, round(config.rest_timeout_s / self._dt))
@@ -420,18 +420,18 @@ class StateEstimator(LeafSystem):
         p_P, J_P = self._corners_in_pelvis(qj)   # pelvis frame
         p_rel = p_P @ R_WP.T                      # world axes, from pelvis
         active = support > 0.0
-        rest = context.get_discrete_state(self._normals).get_value().copy()
-        n = sole_normals(p_rel)
-        n_f = rest[0:6]
-        n_f = n if flags[0] == 0.0 else n_f + self._a_rest * (n - n_f)
-        still = (np.linalg.norm((n - n_f).reshape(2, 3), axis=1)
-                 < cfg.rest_rate_rad_s * cfg.rest_filter_s)
-        if not cfg.rest_rate_rad_s > 0:
-            still = np.ones(2, bool)
-        rest[0:6] = n_f
+        rest = context.get_discrete_state(self._rest).get_value().copy()
+        still = np.ones(2, bool)
+        if cfg.contact_force_on_n > 0 and cfg.rest_rate_rad_s > 0:
+            n = sole_normals(p_rel)
+            n_f = rest[0:6]
+            n_f = n if flags[0] == 0.0 else n_f + self._a_rest * (n - n_f)
+            still = (np.linalg.norm((n - n_f).reshape(2, 3), axis=1)
+                     < cfg.rest_rate_rad_s * cfg.rest_filter_s)
+            rest[0:6] = n_f
         loaded, rest[6:10] = self._force_gate(context, flags[3:5], still,
                                               rest[6:10])
-        ds.set_value(self._normals, rest)
+        ds.set_value(self._rest, rest)
         flags[3:5] = loaded
         if (active & loaded).any():
             active = active & loaded
