@@ -159,3 +159,53 @@ def test_sub_plan_keeps_remaining_steps_and_gaps():
     two = mut.sub_plan(plan, 1, feet, count=2)
     assert len(two.steps) == 2
     assert two.final_double_support_s == plan.steps[3].double_support_s
+
+
+def test_sub_plan_extends_the_first_double_support():
+    """An early touchdown's replan: the first double support (and step)
+    grows by ``extend_s`` and every later step starts that much later, so
+    the next lift-off keeps its planned time."""
+    plan = FootstepPlan.load(PLAN)
+    feet = [np.array([0.17, 0.1, 0.0, 0.0]), np.array([0.0, -0.1, 0.0, 0.0])]
+    base = mut.sub_plan(plan, 1, feet)
+    ext = mut.sub_plan(plan, 1, feet, extend_s=0.12)
+    s0, e0 = base.steps[0], ext.steps[0]
+    assert e0.double_support_s == pytest.approx(s0.double_support_s + 0.12)
+    assert e0.duration_s == pytest.approx(s0.duration_s + 0.12)
+    assert e0.start_s == 0.0
+    for a, b in zip(base.steps[1:], ext.steps[1:]):
+        assert b.start_s == pytest.approx(a.start_s + 0.12)
+        assert b.duration_s == a.duration_s
+    assert ext.duration_s == pytest.approx(base.duration_s + 0.12)
+    # A late touchdown (negative earliness) changes nothing.
+    late = mut.sub_plan(plan, 1, feet, extend_s=-0.05)
+    assert late.steps == base.steps
+
+
+def test_touchdown_replan_starts_the_ecmp_at_the_stance_toe():
+    """The DCM plan made at a touchdown continues the single support's
+    eCMP (the stance sole's toe point): from the DCM the full plan has at
+    that touchdown, its VRP over the MPC window stays on the stance sole
+    (within 2 cm of the full plan's), where the same replan from the new
+    stance's centre pushes it more than 5 cm off (past the sole's outer
+    edge)."""
+    from thor_drake.planning import dcm
+    from thor_drake.planning.footsteps import foot_point
+
+    plan = FootstepPlan.load(PLAN)
+    cfg = dcm.DcmPlannerConfig()
+    full = dcm.plan_dcm(plan, cfg)
+    s1 = plan.steps[1]
+    k = int(round(s1.start_s / full.dt))
+    feet = [plan.steps[0].pose, plan.initial_right_foot]
+    sub = mut.sub_plan(plan, 1, feet)
+    toe = foot_point(plan.initial_right_foot, cfg.toe_off_offset_m)
+    n = int(round(0.5 / full.dt))
+    dev = {}
+    for name, e0 in (("toe", toe), ("centre", None)):
+        tr = dcm.plan_dcm(sub, cfg, initial_dcm=full.dcm[k],
+                          initial_ecmp=e0)
+        dev[name] = np.max(np.linalg.norm(
+            tr.vrp[:n, :2] - full.vrp[k:k + n, :2], axis=1))
+    assert dev["toe"] < 0.02
+    assert dev["centre"] > 0.05

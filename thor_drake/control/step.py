@@ -70,7 +70,8 @@ from thor_drake.errors import ThorInputError
 from thor_drake.planning import dcm as dcm_mod
 from thor_drake.planning.footsteps import (SOLE_HALF_WIDTH_M, SOLE_HEEL_X_M,
                                            SOLE_TOE_X_M, FootstepPlan,
-                                           sole_center, stance_center)
+                                           foot_point, sole_center,
+                                           stance_center)
 
 GRAVITY = 9.81
 MODES = ("standing", "double", "single", "final", "safe")
@@ -129,6 +130,19 @@ class Walk:
             on time; earlier is early, later is late (s).  The swing aims
             ``touchdown_depth_m`` below the foothold, so a foot on flat
             ground meets it some 30 ms early.
+        early_touchdown_keeps_schedule: a swing that lands before its
+            planned touchdown lengthens the coming double support by the
+            time it came early, so the next lift-off keeps its planned
+            time (True).  Without it the schedule moves forward by that
+            much and the replanned DCM reference starts where the DCM
+            would be at the planned touchdown: on the grass layer a sole
+            that sinks under its load lands the swing 0.13 s early, and
+            the DCM plan's MPC then asks for a VRP 6 cm outside the stance
+            sole to catch up (docs/walking.md).
+        replan_from_stance_ecmp: the DCM plan made at a touchdown starts
+            its eCMP at the stance sole's toe point, where the single
+            support's eCMP ended (True); False starts it at the centre of
+            the new stance, as a walk from standing does.
         plan_match_tolerance_m: largest distance between a plan's initial
             foot and the robot's start foot (m).
         mpc_window_s: the DCM planner's MPC window (s), Sec. 4.5.3.
@@ -189,6 +203,8 @@ class Walk:
     swing_xy_fraction: float = 0.8
     swing_lift_fraction: float = 0.0
     touchdown_on_time_s: float = 0.1
+    early_touchdown_keeps_schedule: bool = True
+    replan_from_stance_ecmp: bool = True
     plan_match_tolerance_m: float = 0.03
     mpc_window_s: float = 0.5
     toe_off: bool = True
@@ -319,17 +335,27 @@ def transform_plan(plan: FootstepPlan, xy, yaw, ground) -> FootstepPlan:
                       steps=steps, initial_com=com)
 
 
-def sub_plan(plan: FootstepPlan, first: int, feet, count: int = 0
-             ) -> FootstepPlan:
+def sub_plan(plan: FootstepPlan, first: int, feet, count: int = 0,
+             extend_s: float = 0.0) -> FootstepPlan:
     """Steps ``first`` .. (``first + count``, or the end) of ``plan`` from
     the stance ``feet`` (2 x [x, y, z, yaw], left, right), re-timed so that
-    step ``first`` starts at 0 (gaps between steps are kept)."""
+    step ``first`` starts at 0 (gaps between steps are kept).  ``extend_s``
+    > 0 lengthens step ``first``'s double support (and so the step) by
+    that much and delays the later steps by the same."""
     steps = plan.steps[first:]
     if count > 0:
         steps = steps[:count]
     last_of_plan = first + len(steps) == len(plan.steps)
     t_shift = steps[0].start_s
-    new = tuple(dc.replace(s, start_s=s.start_s - t_shift) for s in steps)
+    ext = max(float(extend_s), 0.0)
+    new = tuple(dc.replace(s, start_s=s.start_s - t_shift
+                           + (ext if i else 0.0))
+                for i, s in enumerate(steps))
+    if ext > 0.0:
+        s0 = new[0]
+        new = (dc.replace(s0, duration_s=s0.duration_s + ext,
+                          double_support_s=s0.double_support_s + ext),
+               ) + new[1:]
     final_ds = (plan.final_double_support_s if last_of_plan
                 else plan.steps[first + len(steps)].double_support_s)
     return dc.replace(plan, initial_left_foot=np.asarray(feet[0], float),
@@ -517,17 +543,29 @@ class StepBehavior(LeafSystem):
         return com, comd, np.array(soles)
 
     # -- the state machine ------------------------------------------------
-    def _replan(self, st: WalkState, t: float, x) -> None:
-        """A new DCM plan from the estimated DCM over the coming steps."""
+    def _replan(self, st: WalkState, t: float, x,
+                extend_s: float = 0.0, stance: int = -1) -> None:
+        """A new DCM plan from the estimated DCM over the coming steps
+        (the first double support ``extend_s`` longer).  ``stance`` >= 0:
+        a touchdown after that foot's single support, so the eCMP plan
+        starts where the single support's ended, at its toe point (not at
+        the centre of the new stance, which would put the DCM reference
+        some 10 cm from the DCM and have the MPC push the VRP to the
+        stance sole's outer edge to catch up)."""
         com, comd, _ = self._estimate(x)
+        e0 = None
+        if stance >= 0 and self._cfg.replan_from_stance_ecmp:
+            e0 = foot_point(st.feet[stance],
+                            self._planner.toe_off_offset_m)
         st.sub = sub_plan(self.plan, st.step, st.feet,
-                          self._cfg.preview_steps)
+                          self._cfg.preview_steps, extend_s)
         om = self._omega_at(st, t)
         xi = com + comd / om
         try:
             st.traj = dcm_mod.plan_dcm(st.sub, self._planner,
                                        initial_dcm=xi, initial_com=com,
-                                       initial_com_velocity=comd)
+                                       initial_com_velocity=comd,
+                                       initial_ecmp=e0)
         except ThorInputError as e:
             st.traj = None
             self._go_safe(st, t, f"replan failed: {e}")
@@ -696,7 +734,8 @@ class StepBehavior(LeafSystem):
         st.swing_foot = -1
         if st.step < len(self.plan.steps):
             st.mode = "double"
-            self._replan(st, t, x)
+            early = -dt if self._cfg.early_touchdown_keeps_schedule else 0.0
+            self._replan(st, t, x, early, stance=1 - k)
         else:
             dcm0 = self._dcm_ref(st, t)[0]
             c = stance_center(st.feet[0], st.feet[1])

@@ -129,10 +129,17 @@ class PiecewiseBlend:
                 hdd[:, None] * d)
 
 
-def ecmp_plan(plan: FootstepPlan, toe_off_offset_m: float = 0.08
-              ) -> PiecewiseBlend:
-    """The eCMP (= ZMP) plan of Sec. 4.5.1 as piecewise cubics (3-D)."""
-    p = stance_center(plan.initial_left_foot, plan.initial_right_foot)
+def ecmp_plan(plan: FootstepPlan, toe_off_offset_m: float = 0.08,
+              initial_ecmp=None) -> PiecewiseBlend:
+    """The eCMP (= ZMP) plan of Sec. 4.5.1 as piecewise cubics (3-D).
+
+    It starts at ``initial_ecmp`` if given (a replan in the middle of a
+    walk: where the eCMP was, the stance sole's toe point at the end of
+    its single support), else at the centre of the initial stance (a
+    walk from standing)."""
+    p = (stance_center(plan.initial_left_foot, plan.initial_right_foot)
+         if initial_ecmp is None
+         else np.asarray(initial_ecmp, float).reshape(3))
     breaks, starts, ends = [], [], []
     for ph in plan.phases():
         if ph.kind == "double":
@@ -247,7 +254,7 @@ class DcmTrajectory:
 def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
              start_time: float = 0.0, initial_dcm=None, initial_vrp=None,
              initial_com=None, initial_com_velocity=None,
-             horizontal_moment=None) -> DcmTrajectory:
+             horizontal_moment=None, initial_ecmp=None) -> DcmTrajectory:
     """Plans the time-varying DCM over [start_time, end of plan].
 
     Args:
@@ -262,6 +269,8 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
         initial_com, initial_com_velocity: start of the forward CoM
             integration; default the plan's initial CoM state when
             start_time is 0, else the nominal CoM from a first pass.
+        initial_ecmp: where the eCMP plan starts (m, 3-D); default the
+            centre of the initial stance (:func:`ecmp_plan`).
         horizontal_moment: optional desired moments about the CoM
             [tau_x, tau_y] (N m), shape (2,) or (K, 2), shifting the eCMP
             away from the ZMP (eq. 4.14).
@@ -290,7 +299,8 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     h = (t_f - t0) / K
 
     # 1. eCMP (Sec. 4.5.1) and CoM height (Sec. 4.6).
-    ecmp, _, _ = ecmp_plan(plan, cfg.toe_off_offset_m).eval(t)
+    ecmp, _, _ = ecmp_plan(plan, cfg.toe_off_offset_m,
+                           initial_ecmp).eval(t)
     z, zd, zdd = (a[:, 0] for a in com_height_plan(plan).eval(t))
     if horizontal_moment is not None:
         tau = np.broadcast_to(np.asarray(horizontal_moment, float), (K + 1, 2))
