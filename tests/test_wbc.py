@@ -494,3 +494,84 @@ def test_quadprog_runs_stand_single_without_failures():
     assert m["qp_ticks"] >= 450
     assert m["qp_failures"] == 0
     assert not m["fell"]
+
+
+def _sole_moments(cm, x, f):
+    """(2, 2): each foot's x and y moment of its corner forces about the
+    centre of its contact points (N m)."""
+    p = cm.terms(x).p_corners
+    out = np.zeros((2, 2))
+    for k in range(2):
+        pk = p[4 * k:4 * k + 4]
+        out[k] = np.cross(pk - pk.mean(axis=0), f[4 * k:4 * k + 4]).sum(
+            axis=0)[0:2]
+    return out
+
+
+@pytest.mark.parametrize("w_cop", [0.0, 0.03])
+def test_cop_regularization_moves_the_cop_by_load_split(cm, w_cop):
+    """Double support, DCM reference 5 cm to the right.  The minimum-norm
+    rho spreads the needed moment over all eight corners, so each sole's
+    own CoP shifts (a moment about its centre); the CoP regularization
+    makes the load split between the feet do it: each sole's moment falls
+    below a third of its unregularized value, while the net wrench on the
+    robot stays the same (to 0.5 N and 0.5 N m)."""
+    x = cm.default_state()
+    com = cm.terms(x).com
+    refs = _stand_refs(cm, x, com + np.array([0.0, -0.05, 0.0]))
+    res = {}
+    for w in (0.0, w_cop):
+        cfg = mut.WbcConfig(rho_min_n=0.0)
+        cfg.weights.cop_regularization = w
+        core = mut.WbcCore(cfg, cm)
+        r = core.tick(x, refs, np.zeros(18), np.zeros(30))
+        assert r.status == mut.STATUS_OK
+        res[w] = r
+    m0 = np.abs(_sole_moments(cm, x, res[0.0].f))
+    m1 = np.abs(_sole_moments(cm, x, res[w_cop].f))
+    assert m0[:, 0].min() > 3.0          # both soles roll without it
+    if w_cop > 0:
+        assert np.all(m1[:, 0] < m0[:, 0] / 3.0)
+        p = cm.terms(x).p_corners
+        for r in (res[0.0], res[w_cop]):
+            r.wrench = np.concatenate([np.cross(p - com, r.f).sum(axis=0),
+                                       r.f.sum(axis=0)])
+        np.testing.assert_allclose(res[w_cop].wrench[3:],
+                                   res[0.0].wrench[3:], atol=0.5)
+        np.testing.assert_allclose(res[w_cop].wrench[:3],
+                                   res[0.0].wrench[:3], atol=0.5)
+
+
+def test_rho_min_keeps_every_loaded_corner_loaded(cm):
+    """With the CoP pushed towards the right foot (DCM reference 8 cm to
+    the right), a corner carries less than the floor under eq. 3.16's
+    rho >= 0; with ``rho_min_n`` every
+    corner carries at least 4 rho_min / sqrt(1 + mu^2), and while a foot
+    unloads (support fraction 1/2, stand_single at t = 2 s) its bound
+    scales with the fraction."""
+    x = cm.default_state()
+    com = cm.terms(x).com
+    refs = _stand_refs(cm, x, com + np.array([0.0, -0.08, 0.0]))
+    fz = {}
+    for rho_min in (0.0, 4.0):
+        cfg = mut.WbcConfig(rho_min_n=rho_min)
+        core = mut.WbcCore(cfg, cm)
+        r = core.tick(x, refs, np.zeros(18), np.zeros(30))
+        assert r.status == mut.STATUS_OK
+        fz[rho_min] = r.f[:, 2]
+    mu = mut.WbcConfig().friction_coefficient
+    floor = 4 * 4.0 / math.sqrt(1 + mu * mu)
+    assert fz[0.0].min() < floor - 1.0
+    assert fz[4.0].min() >= floor - 1e-6
+    q_nom = model.nominal_joint_positions()
+    feet, R = initial_foot_poses(cm, q_nom)
+    beh = StandBehavior(config=StandConfig(mode="single"), foot_poses=feet,
+                        pelvis_R=R, q_reference=q_nom)
+    core = mut.WbcCore(mut.WbcConfig(rho_min_n=4.0), cm)
+    refs = beh.references(2.0)
+    frac = core.contact_upper(refs) / core.rho_max
+    r = core.tick(x, refs, np.zeros(18), np.zeros(30))
+    assert r.status == mut.STATUS_OK
+    rho = r.solution.rho.reshape(8, 4)
+    assert np.all(rho >= 4.0 * frac[:, None] - 1e-6)
+    assert 0.0 < frac.min() < 1.0

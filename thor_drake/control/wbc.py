@@ -120,6 +120,10 @@ class WbcWeights:
         qdd_regularization: lambda_qdd of eq. 3.12 [(rad/s^2)^-2] (see
             above).
         rho_regularization: lambda_rho of eq. 3.12 [N^-2] (see above).
+        cop_regularization: weight [(N m)^-2] of each loaded sole's
+            moment about its centre (the x and y moments of its corner
+            forces, i.e. its CoP offset times its load).  Not in the
+            dissertation; see "CoP regularization" above.
     """
     linear_momentum: float = 10.0      # Table 3.1 (l_dot, N)
     angular_momentum: float = 1.0      # Table 3.1 (k_dot, N m)
@@ -132,6 +136,7 @@ class WbcWeights:
     pelvis_angular: float = 30.0       # Table 3.1
     qdd_regularization: float = 1e-4
     rho_regularization: float = 1e-4
+    cop_regularization: float = 0.0
 
 
 @dc.dataclass
@@ -249,6 +254,13 @@ class WbcConfig:
             sole, touching along its toe edge only, rolled about it
             (ankle roll onto its limit, docs/walking.md); at 0.03 the
             sole roll stays within 1.5 deg.
+        rho_min_n: lower bound of every pyramid coefficient of a loaded
+            corner (N), scaled by the corner's support fraction (so it
+            ramps out with an unloading foot): every loaded corner then
+            carries at least 4 rho_min / sqrt(1 + mu^2) of normal force,
+            which keeps a lightly loaded foot's CoP near its centre.  Not
+            in the dissertation (eq. 3.16 has rho >= 0); see "Minimum
+            corner force" above.
         torque_limit_scale: multiplies the joint effort limits of eq. 3.15
             (1; a test sets it below the gravity load).
         actuator_force_limit_n: f_max of the parallel hip/ankle SEAs
@@ -286,6 +298,7 @@ class WbcConfig:
     joint_range_horizon_s: float = 0.15
     contact_inset_m: float = 0.01
     toe_line_half_width_m: float = 0.03
+    rho_min_n: float = 0.0
     torque_limit_scale: float = 1.0
     actuator_force_limit_n: float = 2225.0
     dcm_kp: list[float] = dc.field(default_factory=lambda: [2.5, 2.5, 7.5])
@@ -327,6 +340,7 @@ def validate_config(cfg: WbcConfig) -> WbcConfig:
         raise ThorInputError("controller.toe_line_half_width_m must be in "
                              f"(0, 0.07], got "
                              f"{cfg.toe_line_half_width_m!r}")
+    nonneg("rho_min_n", cfg.rho_min_n)
     nonneg("torque_limit_scale", cfg.torque_limit_scale)
     pos("actuator_force_limit_n", cfg.actuator_force_limit_n)
     nonneg("dcm_integral_limit", cfg.dcm_integral_limit)
@@ -599,6 +613,8 @@ class WbcProblem:
         self.nv = nv
         self.nx = nv + NUM_CONTACTS * BASIS
         self.beta = friction_basis(cfg.friction_coefficient)
+        # Upper bound of a fully loaded corner's pyramid coefficients (N).
+        self.rho_max = 2.0 * cm.mass * GRAVITY
         # Block-diagonal basis for all 8 points: (24, 32).
         self.Beta = np.kron(np.eye(NUM_CONTACTS), self.beta)
         self._beta_tiled = np.tile(self.beta, NUM_CONTACTS)
@@ -768,6 +784,8 @@ class WbcProblem:
         Qv[self._diag_nv] += self._q0_diag
         b = self._b
         b[:nv] = -2.0 * (JW @ r)
+        if cfg.weights.cop_regularization > 0.0:
+            self._cop_regularization(terms, Q)
         self.cost.evaluator().UpdateCoefficients(Q, b, 0.0, True)
         # (eq. 3.13): A qdd - G rho = w_g - Adot v.
         Aeq = self._Aeq
@@ -807,7 +825,25 @@ class WbcProblem:
         lb[cm.vi] = (cm.lower - terms.q - T * terms.qj) * 2.0 / T ** 2
         ub[cm.vi] = (cm.upper - terms.q - T * terms.qj) * 2.0 / T ** 2
         ub[nv:] = np.repeat(np.asarray(contact_upper, float), BASIS)
+        if cfg.rho_min_n > 0.0:
+            np.multiply(ub[nv:], cfg.rho_min_n / self.rho_max, out=lb[nv:])
         self.box.evaluator().set_bounds(lb, ub)
+
+    def _cop_regularization(self, terms: DynamicsTerms, Q):
+        """Writes the rho block of Q: lambda_rho plus, per foot, 2 w
+        A_k^T A_k, with A_k (2 x 16) the x and y moments of the foot's
+        corner forces about the centre of its contact points."""
+        nv = self.nv
+        n = 4 * BASIS
+        w2 = 2.0 * self.cfg.weights.cop_regularization
+        Qr = Q[nv:, nv:]
+        Qr[...] = self._Q0[nv:, nv:]
+        for k in range(2):
+            p = terms.p_corners[4 * k:4 * k + 4]
+            r = p - p.mean(axis=0)
+            top = (r @ self._E_beta).reshape(4, 3, BASIS)
+            A = top[:, 0:2, :].transpose(1, 0, 2).reshape(2, n)
+            Qr[n * k:n * k + n, n * k:n * k + n] += w2 * (A.T @ A)
 
     def _pair_inverse_transposes(self, q_ports):
         """Entries (c11, c12, c21, c22), each (pairs,), of J_l^-T per
@@ -1071,7 +1107,7 @@ class WbcCore:
         self.qp = WbcProblem(cfg, self.cm)
         self.dt = 1.0 / cfg.rate_hz
         self.w_j, self.kp_j, self.kd_j = joint_task_vectors(cfg)
-        self.rho_max = 2.0 * self.cm.mass * GRAVITY
+        self.rho_max = self.qp.rho_max
         # Constant task Jacobians: joint selection (eq. 3.21 rows) and the
         # pelvis angular rows (the base angular velocity is w_WP, world).
         self._J_joint, _, self._w_joint = joint_task_rows(
