@@ -37,6 +37,7 @@ omega - omega_dot/omega that Sec. 4.5.4 prints garbled) and
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -110,63 +111,88 @@ class PiecewiseBlend:
     def eval(self, t):
         """Value and first two time derivatives at the times ``t``."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        i = self.segment(t)
         b = self.breaks
-        i = np.clip(np.searchsorted(b, t, side="right") - 1, 0, len(b) - 2)
-        T = b[i + 1] - b[i]
-        s = np.clip((t - b[i]) / T, 0.0, 1.0)
-        inside = ((t >= b[0]) & (t <= b[-1])).astype(float)
+        T = (b[1:] - b[:-1])[i]
+        s = np.minimum(np.maximum((t - b[:-1][i]) / T, 0.0), 1.0)
+        inside = (t >= b[0]) & (t <= b[-1])
+        v, vd, vdd = self.blend(s, T, lambda a: a.T[:, i], inside)
+        return v.T, vd.T, vdd.T
+
+    def segment(self, t: np.ndarray) -> np.ndarray:
+        """Index of the piece holding each time (clamped to the pieces)."""
+        i = np.searchsorted(self.breaks, t, side="right") - 1
+        return np.minimum(np.maximum(i, 0, out=i), len(self.breaks) - 2,
+                          out=i)
+
+    def blend(self, s, T, take, inside=None, derivatives: bool = True):
+        """The blend at local coordinates ``s`` (clamped to [0, 1]) of
+        pieces of length ``T``, as (d, n) arrays (time along the last
+        axis): ``take(a)`` turns a (P, d) per-piece array into the (d, n)
+        per-sample one.  The derivatives are zero where ``inside`` is
+        False (outside the breaks); without ``derivatives`` they are not
+        computed (None)."""
+        d = take(self.end - self.start)
         if self.degree == 3:
             h = s * s * (3.0 - 2.0 * s)
-            hd = 6.0 * s * (1.0 - s) / T * inside
-            hdd = (6.0 - 12.0 * s) / (T * T) * inside
         else:
             s2 = s * s
             h = s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
-            hd = 30.0 * s2 * (1.0 - s) ** 2 / T * inside
-            hdd = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (T * T) * inside
-        d = self.end[i] - self.start[i]
-        return (self.start[i] + h[:, None] * d, hd[:, None] * d,
-                hdd[:, None] * d)
+        value = take(self.start) + h * d
+        if not derivatives:
+            return value, None, None
+        if self.degree == 3:
+            hd = 6.0 * s * (1.0 - s) / T
+            hdd = (6.0 - 12.0 * s) / (T * T)
+        else:
+            hd = 30.0 * s2 * (1.0 - s) ** 2 / T
+            hdd = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (T * T)
+        if inside is not None and not inside.all():
+            inside = inside.astype(float)
+            hd = hd * inside
+            hdd = hdd * inside
+        return value, hd * d, hdd * d
 
 
 def ecmp_plan(plan: FootstepPlan, toe_off_offset_m: float = 0.08
               ) -> PiecewiseBlend:
     """The eCMP (= ZMP) plan of Sec. 4.5.1 as piecewise cubics (3-D)."""
+    return _blends(plan, toe_off_offset_m)[0]
+
+
+def com_height_plan(plan: FootstepPlan) -> PiecewiseBlend:
+    """The nominal CoM height of Sec. 4.6 as piecewise quintics (1-D)."""
+    return _blends(plan, 0.0)[1]
+
+
+def _blends(plan: FootstepPlan, toe_off_offset_m: float
+            ) -> tuple[PiecewiseBlend, PiecewiseBlend]:
+    """The eCMP and CoM-height blends from one pass over the phases (they
+    share the breaks: the phase starts and the plan's end)."""
     p = stance_center(plan.initial_left_foot, plan.initial_right_foot)
-    breaks, starts, ends = [], [], []
+    z = 0.5 * (plan.initial_left_foot[2] + plan.initial_right_foot[2]) \
+        + plan.com_height_m
+    breaks, starts, ends, z_starts, z_ends = [], [], [], [], []
     for ph in plan.phases():
         if ph.kind == "double":
             target = (stance_center(ph.left, ph.right)
                       if ph.next_support == "both"
                       else sole_center(ph.foot_pose(ph.next_support)))
+            z_target = z
         else:
-            target = foot_point(ph.foot_pose(ph.support), toe_off_offset_m)
+            support = ph.foot_pose(ph.support)
+            target = foot_point(support, toe_off_offset_m)
+            z_target = support[2] + plan.single_support_com_height_m
         breaks.append(ph.t_start)
         starts.append(p)
         ends.append(target)
-        p = target
+        z_starts.append([z])
+        z_ends.append([z_target])
+        p, z = target, z_target
     breaks.append(plan.duration_s)
-    return PiecewiseBlend(np.array(breaks), np.array(starts), np.array(ends),
-                          3)
-
-
-def com_height_plan(plan: FootstepPlan) -> PiecewiseBlend:
-    """The nominal CoM height of Sec. 4.6 as piecewise quintics (1-D)."""
-    z = 0.5 * (plan.initial_left_foot[2] + plan.initial_right_foot[2]) \
-        + plan.com_height_m
-    breaks, starts, ends = [], [], []
-    for ph in plan.phases():
-        target = z
-        if ph.kind == "single":
-            target = ph.foot_pose(ph.support)[2] \
-                + plan.single_support_com_height_m
-        breaks.append(ph.t_start)
-        starts.append([z])
-        ends.append([target])
-        z = target
-    breaks.append(plan.duration_s)
-    return PiecewiseBlend(np.array(breaks), np.array(starts), np.array(ends),
-                          5)
+    breaks = np.array(breaks)
+    return (PiecewiseBlend(breaks, np.array(starts), np.array(ends), 3),
+            PiecewiseBlend(breaks, np.array(z_starts), np.array(z_ends), 5))
 
 
 # ---------------------------------------------------------------------------
@@ -289,26 +315,38 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     t = t0 + (t_f - t0) * np.arange(K + 1) / K
     h = (t_f - t0) / K
 
-    # 1. eCMP (Sec. 4.5.1) and CoM height (Sec. 4.6).
-    ecmp, _, _ = ecmp_plan(plan, cfg.toe_off_offset_m).eval(t)
-    z, zd, zdd = (a[:, 0] for a in com_height_plan(plan).eval(t))
+    # Spatial arrays are (3, K + 1) here, time along the last axis (fast
+    # broadcasting of the per-sample scalars); the plan holds their
+    # transposes.
+    # 1. eCMP (Sec. 4.5.1) and CoM height (Sec. 4.6): one pass over the
+    # phases, one piece lookup for both (they share the breaks), the
+    # per-piece rows spread over the samples by np.repeat (t is sorted).
+    ecmp_blend, height_blend = _blends(plan, cfg.toe_off_offset_m)
+    b = ecmp_blend.breaks
+    counts = np.bincount(ecmp_blend.segment(t), minlength=len(b) - 1)
+
+    def take(x):
+        return np.repeat(x.T, counts, axis=-1)
+    T = take(b[1:] - b[:-1])
+    s = np.minimum(np.maximum((t - take(b[:-1])) / T, 0.0), 1.0)
+    inside = None if t[0] >= b[0] and t[-1] <= b[-1] else (
+        (t >= b[0]) & (t <= b[-1]))
+    ecmp = ecmp_blend.blend(s, T, take, derivatives=False)[0]
+    z, zd, zdd = (x[0] for x in height_blend.blend(s, T, take, inside))
     if horizontal_moment is not None:
         tau = np.broadcast_to(np.asarray(horizontal_moment, float), (K + 1, 2))
         scale = 1.0 / (cfg.mass_kg * (g + zdd))          # (eq. 4.14)
-        ecmp = ecmp.copy()
-        ecmp[:, 0] += scale * tau[:, 1]
-        ecmp[:, 1] -= scale * tau[:, 0]
-    dz = z - ecmp[:, 2]
-    bad = np.nonzero(dz <= 0.0)[0]
-    if bad.size:
-        k = bad[0]
+        ecmp[0] += scale * tau[:, 1]
+        ecmp[1] -= scale * tau[:, 0]
+    dz = z - ecmp[2]
+    if (dz <= 0.0).any():
+        k = np.nonzero(dz <= 0.0)[0][0]
         raise InfeasiblePlanError(
             f"{plan.source}: CoM is not above the eCMP at t = {t[k]:.3f} s "
             f"(z_com - z_ecmp = {dz[k]:.3f} m)")
     alpha2 = (zdd + g) / dz                                # (eq. 4.15)
-    bad = np.nonzero(alpha2 <= cfg.beta)[0]
-    if bad.size:
-        k = bad[0]
+    if (alpha2 <= cfg.beta).any():
+        k = np.nonzero(alpha2 <= cfg.beta)[0][0]
         raise InfeasiblePlanError(
             f"{plan.source}: omega^2 - omega_dot = {alpha2[k]:.4g} <= beta "
             f"= {cfg.beta:g} at t = {t[k]:.3f} s (zdd_com = {zdd[k]:.3f} "
@@ -323,26 +361,25 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     else:
         omega = reverse_rk2_omega(alpha2, h, alpha[-1])
         omega_dot = omega * omega - alpha2                 # (eq. 4.15)
-    bad = np.nonzero(omega <= cfg.rho)[0]
-    if bad.size:
-        k = bad[0]
+    if (omega <= cfg.rho).any():
+        k = np.nonzero(omega <= cfg.rho)[0][0]
         raise InfeasiblePlanError(
             f"{plan.source}: omega = {omega[k]:.4g} rad/s <= rho = "
             f"{cfg.rho:g} at t = {t[k]:.3f} s")
     lam = omega * omega - omega_dot                        # = alpha^2
-    bad = np.nonzero(lam <= cfg.beta)[0]
-    if bad.size:
-        k = bad[0]
+    if (lam <= cfg.beta).any():
+        k = np.nonzero(lam <= cfg.beta)[0][0]
         raise InfeasiblePlanError(
             f"{plan.source}: omega^2 - omega_dot = {lam[k]:.4g} <= beta = "
             f"{cfg.beta:g} at t = {t[k]:.3f} s")
 
     # 3. VRP (eq. 4.11) and reverse-time DCM (eq. 4.17).
+    g_lam = g / lam
     vrp = ecmp.copy()
-    vrp[:, 2] += g / lam                                   # (eq. 4.11)
+    vrp[2] += g_lam                                        # (eq. 4.11)
     a = omega - omega_dot / omega                          # (eq. 4.10)
-    xi_rev = reverse_rk2_dcm(a, vrp, h, vrp[-1])
-    xi_dot_rev = a[:, None] * (xi_rev - vrp)               # (eq. 4.10)
+    xi_rev = _reverse_rk2_dcm(a, vrp, h, vrp[:, -1])
+    xi_dot_rev = a * (xi_rev - vrp)                        # (eq. 4.10)
 
     # 4. MPC over the preview window (eqs. 4.18, 4.19).
     if initial_dcm is None:
@@ -355,20 +392,22 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
                   else np.asarray(initial_com_velocity, float))
         else:
             x0, v0 = None, None
-        xi0 = (xi_rev[0].copy() if x0 is None
+        xi0 = (xi_rev[:, 0].copy() if x0 is None
                else x0 + v0 / omega[0])                    # (eq. 4.6)
     else:
         xi0 = np.asarray(initial_dcm, dtype=float).reshape(3)
-    r0 = vrp[0] if initial_vrp is None else np.asarray(initial_vrp, float)
+    r0 = vrp[:, 0] if initial_vrp is None else np.asarray(initial_vrp,
+                                                          float)
     N = min(K, int(round(cfg.mpc_window_s / h)))
     dcm, dcm_dot, vrp_out = xi_rev.copy(), xi_dot_rev.copy(), vrp.copy()
     if N > 0:
         xi_dot0 = a[0] * (xi0 - r0)                        # (eq. 4.10)
         xm, xdm, ym = dcm_mpc(xi0, xi_dot0, omega[:N + 1], omega_dot[:N + 1],
-                              vrp[:N + 1], xi_rev[:N + 1],
-                              xi_dot_rev[:N + 1], h, q=cfg.mpc_q,
+                              vrp[:, :N + 1].T, xi_rev[:, :N + 1].T,
+                              xi_dot_rev[:, :N + 1].T, h, q=cfg.mpc_q,
                               r=cfg.mpc_r, f=cfg.mpc_f)
-        dcm[:N + 1], dcm_dot[:N + 1], vrp_out[:N + 1] = xm, xdm, ym
+        dcm[:, :N + 1], dcm_dot[:, :N + 1], vrp_out[:, :N + 1] = \
+            xm.T, xdm.T, ym.T
 
     # 5. CoM by forward integration of eq. 4.7.
     if initial_com is not None:
@@ -376,21 +415,22 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     elif t0 == 0.0:
         x0 = plan.initial_com_position()
     else:
-        x0 = dcm[0] - (np.zeros(3) if initial_com_velocity is None else
-                       np.asarray(initial_com_velocity, float)) / omega[0]
-    com = forward_rk2_com(omega, dcm, h, x0)
-    com_dot = omega[:, None] * (dcm - com)                 # (eq. 4.7)
+        x0 = dcm[:, 0] - (np.zeros(3) if initial_com_velocity is None else
+                          np.asarray(initial_com_velocity, float)) / omega[0]
+    com = _forward_rk2_com(omega, dcm, h, x0)
+    com_dot = omega * (dcm - com)                          # (eq. 4.7)
 
     # Inside the MPC window the stored eCMP is the MPC's VRP through
     # eq. 4.11, so that eCMP, VRP and DCM of the plan agree everywhere.
     ecmp_out = vrp_out.copy()
-    ecmp_out[:, 2] -= g / lam                              # (eq. 4.11)
+    ecmp_out[2] -= g_lam                                   # (eq. 4.11)
     return DcmTrajectory(
-        t=t, ecmp=ecmp_out, vrp=vrp_out, omega=omega, omega_dot=omega_dot,
-        dcm=dcm, dcm_dot=dcm_dot, com=com, com_dot=com_dot, alpha=alpha,
-        com_height_nominal=np.stack([z, zd, zdd], axis=1), vrp_nominal=vrp,
-        dcm_reverse=xi_rev, dcm_dot_reverse=xi_dot_rev, mpc_steps=N, dt=h,
-        ecmp_nominal=ecmp,
+        t=t, ecmp=ecmp_out.T, vrp=vrp_out.T, omega=omega,
+        omega_dot=omega_dot, dcm=dcm.T, dcm_dot=dcm_dot.T, com=com.T,
+        com_dot=com_dot.T, alpha=alpha,
+        com_height_nominal=np.vstack((z, zd, zdd)).T, vrp_nominal=vrp.T,
+        dcm_reverse=xi_rev.T, dcm_dot_reverse=xi_dot_rev.T, mpc_steps=N,
+        dt=h, ecmp_nominal=ecmp.T,
         gravity=g, mass_kg=cfg.mass_kg, constant_omega=cfg.constant_omega)
 
 
@@ -402,12 +442,63 @@ def reverse_rk2_omega(alpha2: np.ndarray, h: float, omega_f: float
     """Reverse-time RK2 (Heun) of eq. 4.16 on a uniform grid.
 
     d(omega)/d(t_r) = alpha^2(t_r) - omega^2 with omega(t_f) = omega_f,
-    i.e. one step from t_{k+1} back to t_k:
+    i.e. one step from t_{k+1} back to t_k, omega_k = phi_k(omega_{k+1}):
     f1 = omega_{k+1}^2 - alpha_{k+1}^2, w~ = omega_{k+1} - h f1,
     f2 = w~^2 - alpha_k^2, omega_k = omega_{k+1} - h (f1 + f2) / 2.
-    Sequential by nature; scalar floats.
+
+    The steps are solved all at once, as the system omega_k =
+    phi_k(omega_{k+1}) (k < K), by Newton's method from omega = alpha:
+    each correction d solves the linear recursion d_k = phi_k' d_{k+1} +
+    (phi_k(omega_{k+1}) - omega_k), d_K = 0, a vectorised affine scan.
+    The iteration stops once the largest correction is below 1e-9 rad/s
+    (the next one is ~1e-19: the error squares each time); the result is
+    the sequential recursion's to rounding (1e-13).  The sequential loop
+    (:func:`_reverse_rk2_omega_loop`) is the fallback if Newton does not
+    converge in 12 iterations.
     """
-    a2 = alpha2.tolist()
+    a2 = np.asarray(alpha2, dtype=float)
+    n = len(a2)
+    if n < 3:
+        return _reverse_rk2_omega_loop(a2, h, omega_f)
+    a_next, a_cur = a2[1:], a2[:-1]
+    hh = 0.5 * h
+    w = np.sqrt(np.maximum(a2, 0.0))
+    w[-1] = omega_f
+    wn, wk = w[1:], w[:-1]
+    for _ in range(12):
+        # f1 = wn^2 - a_next, w~ = wn - h f1, residual phi_k(wn) - w_k with
+        # phi_k(wn) = wn - h/2 (f1 + w~^2 - a_cur), slope phi_k'(wn) =
+        # 1 - h (wn + w~ (1 - 2 h wn)); in place (1200-sample arrays).
+        f1 = wn * wn
+        f1 -= a_next                                       # (eq. 4.16)
+        wt = f1 * -h
+        wt += wn
+        res = wt * wt
+        res += f1
+        res -= a_cur
+        res *= -hh
+        res += wn
+        res -= wk
+        slope = wn * (-2.0 * h)
+        slope += 1.0
+        slope *= wt
+        slope += wn
+        slope *= -h
+        slope += 1.0
+        d = _affine_scan(slope, res, None, reverse=True)
+        w += d
+        dmax = max(float(d.max()), -float(d.min()))
+        if dmax <= 1e-9:
+            return w
+        if not math.isfinite(dmax):
+            break
+    return _reverse_rk2_omega_loop(a2, h, omega_f)
+
+
+def _reverse_rk2_omega_loop(alpha2: np.ndarray, h: float, omega_f: float
+                            ) -> np.ndarray:
+    """:func:`reverse_rk2_omega` step by step (scalar floats)."""
+    a2 = np.asarray(alpha2, dtype=float).tolist()
     n = len(a2)
     w = [0.0] * n
     wk = float(omega_f)
@@ -430,29 +521,41 @@ def reverse_rk2_dcm(a: np.ndarray, r: np.ndarray, h: float, xi_f
     q_k = h (a_{k+1} r_{k+1} (1 - h a_k) + a_k r_k) / 2,
     identical to f1 = a_{k+1}(xi_{k+1} - r_{k+1}), xi~ = xi_{k+1} - h f1,
     f2 = a_k (xi~ - r_k), xi_k = xi_{k+1} - h (f1 + f2) / 2.
+    ``r`` is (K + 1, 3); so is the result.
     """
+    return _reverse_rk2_dcm(a, np.asarray(r, float).T, h, xi_f).T
+
+
+def _reverse_rk2_dcm(a, r, h, xi_f):
+    """:func:`reverse_rk2_dcm` on (3, K + 1) arrays."""
     a0, a1 = a[:-1], a[1:]
     P = 1.0 - 0.5 * h * (a0 + a1) + 0.5 * h * h * a0 * a1
-    q = 0.5 * h * ((a1 * (1.0 - h * a0))[:, None] * r[1:]
-                   + a0[:, None] * r[:-1])
-    out = _affine_scan(P[::-1], q[::-1], np.asarray(xi_f, float))
-    return out[::-1].copy()
+    q = 0.5 * h * ((a1 * (1.0 - h * a0)) * r[:, 1:] + a0 * r[:, :-1])
+    return _affine_scan(P, q, np.asarray(xi_f, float), reverse=True)
 
 
 def forward_rk2_com(omega: np.ndarray, xi: np.ndarray, h: float, x0
                     ) -> np.ndarray:
     """Forward RK2 (Heun) of eq. 4.7, x_dot = omega (xi - x), as the affine
-    map x_{k+1} = P_k x_k + q_k."""
+    map x_{k+1} = P_k x_k + q_k.  ``xi`` is (K + 1, 3); so is the
+    result."""
+    return _forward_rk2_com(omega, np.asarray(xi, float).T, h, x0).T
+
+
+def _forward_rk2_com(omega, xi, h, x0):
+    """:func:`forward_rk2_com` on (3, K + 1) arrays."""
     w0, w1 = omega[:-1], omega[1:]
     P = 1.0 - 0.5 * h * w0 - 0.5 * h * w1 * (1.0 - h * w0)
-    q = 0.5 * h * ((w0 * (1.0 - h * w1))[:, None] * xi[:-1]
-                   + w1[:, None] * xi[1:])
+    q = 0.5 * h * ((w0 * (1.0 - h * w1)) * xi[:, :-1] + w1 * xi[:, 1:])
     return _affine_scan(P, q, np.asarray(x0, float))
 
 
-def _affine_scan(P: np.ndarray, q: np.ndarray, x0: np.ndarray
+def _affine_scan(P: np.ndarray, q: np.ndarray, x0, reverse: bool = False
                  ) -> np.ndarray:
-    """x_{k+1} = P_k x_k + q_k for k = 0..n-1 (x: rows of q's width).
+    """x_{k+1} = P_k x_k + q_k for k = 0..n-1, the step index along q's
+    last axis (q (n,) or (d, n); the result (n + 1,) or (d, n + 1)).  With
+    ``reverse`` the recursion runs from the end: x_k = P_k x_{k+1} + q_k,
+    x_n = x0.  ``x0`` None is zero.
 
     Within a chunk, x_{j+1} = G_j (x_0 + sum_{i<=j} q_i / G_i) with
     G_j = prod_{i<=j} P_i.  The terms grow along the sum (|P| < 1), so the
@@ -460,29 +563,72 @@ def _affine_scan(P: np.ndarray, q: np.ndarray, x0: np.ndarray
     above 1e-100.  Falls back to a loop if some P_k is not positive.
     """
     n = len(P)
-    out = np.empty((n + 1, q.shape[1]))
-    out[0] = x0
+    full = np.empty(q.shape[:-1] + (n + 1,))
+    out = full[..., ::-1] if reverse else full
+    p_min, p_max = (float(P.min()), float(P.max())) if n else (1.0, 1.0)
+    if reverse:
+        P, q = P[::-1], q[..., ::-1]
+    out[..., 0] = 0.0 if x0 is None else x0
     if n == 0:
-        return out
-    if not np.all(P > 0):
+        return full
+    if not p_min > 0:
         for k in range(n):
-            out[k + 1] = P[k] * out[k] + q[k]
-        return out
-    worst = float(np.max(np.abs(np.log(P))))
+            out[..., k + 1] = P[k] * out[..., k] + q[..., k]
+        return full
+    worst = max(-math.log(p_min), math.log(p_max))
     chunk = n if worst == 0.0 else max(16, int(230.0 / worst))
-    x = out[0]
+    x = None if x0 is None else out[..., 0:1]
     for s in range(0, n, chunk):
         e = min(n, s + chunk)
-        G = np.cumprod(P[s:e])
-        out[s + 1:e + 1] = G[:, None] * (
-            x + np.cumsum(q[s:e] / G[:, None], axis=0))
-        x = out[e]
-    return out
+        # Contiguous temporaries (the reversed views are slow to write).
+        G = np.multiply.accumulate(P[s:e])
+        y = np.add.accumulate(q[..., s:e] / G, axis=-1)
+        if x is not None:
+            y += x
+        y *= G
+        out[..., s + 1:e + 1] = y
+        x = out[..., e:e + 1]
+    return full
 
 
 # ---------------------------------------------------------------------------
 # MPC (eqs. 4.18, 4.19)
 # ---------------------------------------------------------------------------
+_POTRF, _POTRS = scipy.linalg.get_lapack_funcs(("potrf", "potrs"),
+                                               (np.empty(1),))
+
+
+@dataclass(frozen=True)
+class _MpcConstants:
+    """The pieces of :func:`dcm_mpc` that depend on N, dt and f only."""
+    dt2_j: np.ndarray        # dt^2 j (N,)
+    dt2_jl_sum: np.ndarray   # dt^2 (j + l) (N, N)
+    ptp_const: np.ndarray    # dt^4 j l (N - max(j, l)), lower triangle
+    final: np.ndarray        # f (p p^T + v v^T) (N, N)
+    p_row: np.ndarray        # final-position row of Phi_u^xi (N,)
+    v_row: np.ndarray        # final-velocity row of Phi_u^xi (N,)
+    i_dt: np.ndarray         # i dt, i = 1..N (N,)
+
+
+@functools.lru_cache(maxsize=8)
+def _mpc_constants(N: int, dt: float, f: float) -> _MpcConstants:
+    dt2 = dt * dt
+    j = np.arange(N, dtype=float)
+    s0 = N - j
+    p_row = 0.5 * dt2 + (N - 1 - j) * dt2
+    v_row = np.full(N, dt)
+    out = _MpcConstants(
+        dt2_j=dt2 * j,
+        dt2_jl_sum=dt2 * (j[:, None] + j[None, :]),
+        ptp_const=dt2 * dt2 * (j[:, None] * j[None, :]) * s0[:, None],
+        final=f * (p_row[:, None] * p_row[None, :]
+                   + v_row[:, None] * v_row[None, :]),
+        p_row=p_row, v_row=v_row, i_dt=dt * np.arange(1, N + 1))
+    for a in dataclasses.astuple(out):
+        a.setflags(write=False)
+    return out
+
+
 def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
             dt: float, *, q: float = 1.0, r: float = 1e-4, f: float = 1e6):
     """Linear MPC of the DCM over N = len(omega) - 1 steps, per axis.
@@ -505,50 +651,52 @@ def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
     N = len(omega) - 1
     c = omega / (omega * omega - omega_dot)                # -C_k[1]
     dt2 = dt * dt
-    j = np.arange(N, dtype=float)
+    k = _mpc_constants(N, float(dt), float(f))
     xi0 = np.asarray(xi0, float)
     xi_dot0 = np.asarray(xi_dot0, float)
     # Phi_u^y[i, j] = C_i A^(i-1-j) B = g_i - dt^2 j for j < i (i = 1..N),
     # g_i = dt^2/2 - c_i dt + dt^2 (i - 1).  Phi_u^yT Phi_u^y and
     # Phi_u^yT v follow from suffix sums over i, with no BLAS call (BLAS
-    # threads cost more than the arithmetic at this size).
-    g = 0.5 * dt2 - c[1:] * dt + dt2 * j
-    s0 = N - j
-    s1 = np.cumsum(g[::-1])[::-1]
-    s2 = np.cumsum((g * g)[::-1])[::-1]
-    mx = np.maximum.outer(np.arange(N), np.arange(N))
-    jl_sum = j[:, None] + j[None, :]
-    jl_prod = j[:, None] * j[None, :]
-    PtP = s2[mx] - dt2 * jl_sum * s1[mx] + dt2 * dt2 * jl_prod * s0[mx]
-    # Phi_0^y xi_0 - v_ys (N, 3): C_i A^i xi_0 = xi_0 + (i dt - c_i) xi_dot_0.
-    i_dt = dt * np.arange(1, N + 1)
-    y_free = (xi0[None, :] + (i_dt - c[1:])[:, None] * xi_dot0[None, :]
-              - vrp_ref[1:])
-    t0 = np.cumsum(y_free[::-1], axis=0)[::-1]
-    t1 = np.cumsum((g[:, None] * y_free)[::-1], axis=0)[::-1]
-    Pty = t1 - dt2 * j[:, None] * t0
+    # threads cost more than the arithmetic at this size):
+    # (Phi^T Phi)[j, l] = s2_m - dt^2 (j + l) s1_m + dt^4 j l s0_m, m =
+    # max(j, l), s_p the suffix sums of g^p over i > m.  Only the lower
+    # triangle (l <= j, m = j) is built: it is the upper triangle of the
+    # Fortran-ordered transpose that LAPACK's Cholesky reads.
+    g = 0.5 * dt2 - c[1:] * dt + k.dt2_j
+    s1 = np.add.accumulate(g[::-1])[::-1]
+    s2 = np.add.accumulate((g * g)[::-1])[::-1]
+    lower = s2[:, None] - k.dt2_jl_sum * s1[:, None] + k.ptp_const
+    lower *= q
+    lower += k.final
+    lower.reshape(-1)[::N + 1] += r
+    # Phi_0^y xi_0 - v_ys: C_i A^i xi_0 = xi_0 + (i dt - c_i) xi_dot_0.  The
+    # per-axis arrays are (3, N), steps along the last axis.
+    x0c, v0c = xi0[:, None], xi_dot0[:, None]
+    y_free = x0c + (k.i_dt - c[1:]) * v0c - vrp_ref[1:].T
+    t0 = np.add.accumulate(y_free[:, ::-1], axis=-1)[:, ::-1]
+    t1 = np.add.accumulate((g * y_free)[:, ::-1], axis=-1)[:, ::-1]
+    Pty = t1 - k.dt2_j * t0
     # Final state rows of Phi_u^xi and the free final-state error.
-    p_row = 0.5 * dt2 + (N - 1 - j) * dt2
-    v_row = np.full(N, dt)
     e_pos = xi0 + N * dt * xi_dot0 - xi_ref[N]
     e_vel = xi_dot0 - xi_dot_ref[N]
-    A_u = q * PtP + f * (p_row[:, None] * p_row[None, :]
-                         + v_row[:, None] * v_row[None, :])
-    A_u[np.diag_indices(N)] += r
-    b_u = -q * Pty - f * (p_row[:, None] * e_pos[None, :]
-                          + v_row[:, None] * e_vel[None, :])
-    chol = scipy.linalg.cho_factor(A_u, check_finite=False)
-    u = scipy.linalg.cho_solve(chol, b_u, check_finite=False)
-    xi_dot = np.empty((N + 1, 3))
-    xi_dot[0] = xi_dot0
-    np.cumsum(dt * u, axis=0, out=xi_dot[1:])
-    xi_dot[1:] += xi_dot0
-    xi = np.empty((N + 1, 3))
-    xi[0] = xi0
-    np.cumsum(dt * xi_dot[:-1] + 0.5 * dt2 * u, axis=0, out=xi[1:])
-    xi[1:] += xi0
-    vrp = xi - c[:, None] * xi_dot                         # (eq. 4.18)
-    return xi, xi_dot, vrp
+    b_u = -q * Pty - f * (k.p_row * e_pos[:, None]
+                          + k.v_row * e_vel[:, None])
+    chol, info = _POTRF(lower.T, lower=False, overwrite_a=True, clean=False)
+    if info != 0:
+        raise np.linalg.LinAlgError(
+            f"MPC normal equations not positive definite (potrf {info})")
+    u = _POTRS(chol, b_u.T, lower=False, overwrite_b=True)[0].T
+    xi_dot = np.empty((3, N + 1))
+    xi_dot[:, 0] = xi_dot0
+    np.add.accumulate(dt * u, axis=-1, out=xi_dot[:, 1:])
+    xi_dot[:, 1:] += v0c
+    xi = np.empty((3, N + 1))
+    xi[:, 0] = xi0
+    np.add.accumulate(dt * xi_dot[:, :-1] + 0.5 * dt2 * u, axis=-1,
+                      out=xi[:, 1:])
+    xi[:, 1:] += x0c
+    vrp = xi - c * xi_dot                                  # (eq. 4.18)
+    return xi.T, xi_dot.T, vrp.T
 
 
 # ---------------------------------------------------------------------------
