@@ -45,8 +45,7 @@ import numpy as np
 import scipy.linalg
 
 from thor_drake.errors import ThorInputError
-from thor_drake.planning.footsteps import (
-    FootstepPlan, foot_point, sole_center, stance_center)
+from thor_drake.planning.footsteps import SOLE_CENTER_X_M, FootstepPlan
 
 GRAVITY = 9.81
 #: THOR's mass (Sec. 1.1: 60 kg); used for eq. 4.14 and contact forces.
@@ -145,8 +144,9 @@ class PiecewiseBlend:
             hd = 6.0 * s * (1.0 - s) / T
             hdd = (6.0 - 12.0 * s) / (T * T)
         else:
-            hd = 30.0 * s2 * (1.0 - s) ** 2 / T
-            hdd = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (T * T)
+            oms = 1.0 - s
+            hd = 30.0 * s2 * oms ** 2 / T
+            hdd = 60.0 * s * oms * (1.0 - 2.0 * s) / (T * T)
         if inside is not None and not inside.all():
             inside = inside.astype(float)
             hd = hd * inside
@@ -168,31 +168,43 @@ def com_height_plan(plan: FootstepPlan) -> PiecewiseBlend:
 def _blends(plan: FootstepPlan, toe_off_offset_m: float
             ) -> tuple[PiecewiseBlend, PiecewiseBlend]:
     """The eCMP and CoM-height blends from one pass over the phases (they
-    share the breaks: the phase starts and the plan's end)."""
-    p = stance_center(plan.initial_left_foot, plan.initial_right_foot)
-    z = 0.5 * (plan.initial_left_foot[2] + plan.initial_right_foot[2]) \
-        + plan.com_height_m
+    share the breaks: the phase starts and the plan's end).  The foot
+    points are :func:`~thor_drake.planning.footsteps.foot_point`,
+    ``sole_center`` and ``stance_center`` in plain floats."""
+    def point(pose, x):
+        px, py, pz, yaw = pose.tolist()
+        return (px + math.cos(yaw) * x, py + math.sin(yaw) * x, pz)
+
+    def centre(left, right):
+        a, b = point(left, SOLE_CENTER_X_M), point(right, SOLE_CENTER_X_M)
+        return (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]),
+                0.5 * (a[2] + b[2]))
+
+    p = centre(plan.initial_left_foot, plan.initial_right_foot)
+    z = 0.5 * (float(plan.initial_left_foot[2])
+               + float(plan.initial_right_foot[2])) + plan.com_height_m
     breaks, starts, ends, z_starts, z_ends = [], [], [], [], []
     for ph in plan.phases():
         if ph.kind == "double":
-            target = (stance_center(ph.left, ph.right)
-                      if ph.next_support == "both"
-                      else sole_center(ph.foot_pose(ph.next_support)))
+            target = (centre(ph.left, ph.right) if ph.next_support == "both"
+                      else point(ph.foot_pose(ph.next_support),
+                                 SOLE_CENTER_X_M))
             z_target = z
         else:
             support = ph.foot_pose(ph.support)
-            target = foot_point(support, toe_off_offset_m)
-            z_target = support[2] + plan.single_support_com_height_m
+            target = point(support, toe_off_offset_m)
+            z_target = float(support[2]) + plan.single_support_com_height_m
         breaks.append(ph.t_start)
         starts.append(p)
         ends.append(target)
-        z_starts.append([z])
-        z_ends.append([z_target])
+        z_starts.append(z)
+        z_ends.append(z_target)
         p, z = target, z_target
     breaks.append(plan.duration_s)
     breaks = np.array(breaks)
     return (PiecewiseBlend(breaks, np.array(starts), np.array(ends), 3),
-            PiecewiseBlend(breaks, np.array(z_starts), np.array(z_ends), 5))
+            PiecewiseBlend(breaks, np.array(z_starts)[:, None],
+                           np.array(z_ends)[:, None], 5))
 
 
 # ---------------------------------------------------------------------------
@@ -323,7 +335,14 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     # per-piece rows spread over the samples by np.repeat (t is sorted).
     ecmp_blend, height_blend = _blends(plan, cfg.toe_off_offset_m)
     b = ecmp_blend.breaks
-    counts = np.bincount(ecmp_blend.segment(t), minlength=len(b) - 1)
+    # Samples per piece: piece m holds t_k for k in [c_m, c_{m+1}), c_m =
+    # #{t_k < b_m} for the inner breaks, c_0 = 0, c_P = K + 1 (the same
+    # as counting segment(t), with P + 1 searches instead of K + 1).
+    c = np.searchsorted(t, b, side="left")
+    c[0], c[-1] = 0, K + 1
+    counts = c[1:] - c[:-1]
+    if counts.min() < 0:                                   # unsorted breaks
+        counts = np.bincount(ecmp_blend.segment(t), minlength=len(b) - 1)
 
     def take(x):
         return np.repeat(x.T, counts, axis=-1)
@@ -359,7 +378,7 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
         omega = np.full(K + 1, w0)
         omega_dot = np.zeros(K + 1)
     else:
-        omega = reverse_rk2_omega(alpha2, h, alpha[-1])
+        omega = reverse_rk2_omega(alpha2, h, alpha[-1], guess=alpha)
         omega_dot = omega * omega - alpha2                 # (eq. 4.15)
     if (omega <= cfg.rho).any():
         k = np.nonzero(omega <= cfg.rho)[0][0]
@@ -382,9 +401,11 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     xi_dot_rev = a * (xi_rev - vrp)                        # (eq. 4.10)
 
     # 4. MPC over the preview window (eqs. 4.18, 4.19).
+    plan_com0 = (plan.initial_com_position()
+                 if initial_com is None and t0 == 0.0 else None)
     if initial_dcm is None:
-        if initial_com is None and t0 == 0.0:
-            x0 = plan.initial_com_position()
+        if plan_com0 is not None:
+            x0 = plan_com0
             v0 = plan.initial_com_velocity
         elif initial_com is not None:
             x0 = np.asarray(initial_com, float)
@@ -405,15 +426,15 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
         xm, xdm, ym = dcm_mpc(xi0, xi_dot0, omega[:N + 1], omega_dot[:N + 1],
                               vrp[:, :N + 1].T, xi_rev[:, :N + 1].T,
                               xi_dot_rev[:, :N + 1].T, h, q=cfg.mpc_q,
-                              r=cfg.mpc_r, f=cfg.mpc_f)
+                              r=cfg.mpc_r, f=cfg.mpc_f, lam=lam[:N + 1])
         dcm[:, :N + 1], dcm_dot[:, :N + 1], vrp_out[:, :N + 1] = \
             xm.T, xdm.T, ym.T
 
     # 5. CoM by forward integration of eq. 4.7.
     if initial_com is not None:
         x0 = np.asarray(initial_com, float)
-    elif t0 == 0.0:
-        x0 = plan.initial_com_position()
+    elif plan_com0 is not None:
+        x0 = plan_com0
     else:
         x0 = dcm[:, 0] - (np.zeros(3) if initial_com_velocity is None else
                           np.asarray(initial_com_velocity, float)) / omega[0]
@@ -437,8 +458,8 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
 # ---------------------------------------------------------------------------
 # Integrators
 # ---------------------------------------------------------------------------
-def reverse_rk2_omega(alpha2: np.ndarray, h: float, omega_f: float
-                      ) -> np.ndarray:
+def reverse_rk2_omega(alpha2: np.ndarray, h: float, omega_f: float,
+                      guess: np.ndarray | None = None) -> np.ndarray:
     """Reverse-time RK2 (Heun) of eq. 4.16 on a uniform grid.
 
     d(omega)/d(t_r) = alpha^2(t_r) - omega^2 with omega(t_f) = omega_f,
@@ -446,32 +467,39 @@ def reverse_rk2_omega(alpha2: np.ndarray, h: float, omega_f: float
     f1 = omega_{k+1}^2 - alpha_{k+1}^2, w~ = omega_{k+1} - h f1,
     f2 = w~^2 - alpha_k^2, omega_k = omega_{k+1} - h (f1 + f2) / 2.
 
-    The steps are solved all at once, as the system omega_k =
-    phi_k(omega_{k+1}) (k < K), by Newton's method from omega = alpha:
-    each correction d solves the linear recursion d_k = phi_k' d_{k+1} +
-    (phi_k(omega_{k+1}) - omega_k), d_K = 0, a vectorised affine scan.
-    The iteration stops once the largest correction is below 1e-9 rad/s
-    (the next one is ~1e-19: the error squares each time); the result is
-    the sequential recursion's to rounding (1e-13).  The sequential loop
-    (:func:`_reverse_rk2_omega_loop`) is the fallback if Newton does not
-    converge in 12 iterations.
+    The K steps are solved at once, as the system omega_k =
+    phi_k(omega_{k+1}), by Newton's method from ``guess`` (default
+    alpha = sqrt(alpha2)): the correction d solves the linear recursion
+    d_k = phi_k' d_{k+1} + (phi_k(omega_{k+1}) - omega_k), d_K = 0, a
+    vectorised product-and-sum scan.  The error squares each iteration
+    (|phi''| <= 2 h (1 + h omega)), so the next residual is below
+    h (1 + h omega) |d|^2; the iteration stops when that is below the
+    rounding of one step (eps omega): the result is then the sequential
+    recursion's to rounding (1e-15 rad/s on the Sec. 4.6 plans, 3 to 4
+    iterations from alpha).  The step-by-step loop
+    (:func:`_reverse_rk2_omega_loop`) is the fallback if the scan is out
+    of range (a slope phi' <= 0, i.e. h omega >~ 1/2) or Newton does not
+    settle in 12 iterations.
     """
     a2 = np.asarray(alpha2, dtype=float)
-    n = len(a2)
-    if n < 3:
+    n = len(a2) - 1
+    if n < 2:
         return _reverse_rk2_omega_loop(a2, h, omega_f)
     a_next, a_cur = a2[1:], a2[:-1]
-    hh = 0.5 * h
-    w = np.sqrt(np.maximum(a2, 0.0))
+    hh, mh = 0.5 * h, -h
+    w = (np.sqrt(np.maximum(a2, 0.0)) if guess is None
+         else np.array(guess, dtype=float))
     w[-1] = omega_f
-    wn, wk = w[1:], w[:-1]
+    wn, wk, wk_rev = w[1:], w[:-1], w[-2::-1]
+    eps = np.finfo(float).eps
+    w_max = float(w.max())               # omega stays within ~5% of it
     for _ in range(12):
-        # f1 = wn^2 - a_next, w~ = wn - h f1, residual phi_k(wn) - w_k with
-        # phi_k(wn) = wn - h/2 (f1 + w~^2 - a_cur), slope phi_k'(wn) =
-        # 1 - h (wn + w~ (1 - 2 h wn)); in place (1200-sample arrays).
+        # f1 = wn^2 - a_next, w~ = wn - h f1; the residual phi_k(wn) - w_k
+        # with phi_k(wn) = wn - h/2 (f1 + w~^2 - a_cur), and the slope
+        # phi_k'(wn) = 1 - h (wn + w~ (1 - 2 h wn)); in place.
         f1 = wn * wn
         f1 -= a_next                                       # (eq. 4.16)
-        wt = f1 * -h
+        wt = f1 * mh
         wt += wn
         res = wt * wt
         res += f1
@@ -483,12 +511,20 @@ def reverse_rk2_omega(alpha2: np.ndarray, h: float, omega_f: float
         slope += 1.0
         slope *= wt
         slope += wn
-        slope *= -h
+        slope *= mh
         slope += 1.0
-        d = _affine_scan(slope, res, None, reverse=True)
-        w += d
+        lo, hi = float(slope.min()), float(slope.max())
+        # d (reversed) = G * cumsum(res / G), G the running product of the
+        # slopes from the end; one chunk while G stays in [1e-100, 1e100].
+        if not (lo > 0.0 and n * max(-math.log(lo), math.log(hi)) < 230.0):
+            break
+        G = np.multiply.accumulate(slope[::-1])
+        d = res[::-1] / G
+        np.add.accumulate(d, out=d)
+        d *= G
+        wk_rev += d
         dmax = max(float(d.max()), -float(d.min()))
-        if dmax <= 1e-9:
+        if h * (1.0 + h * w_max) * dmax * dmax <= eps * w_max:
             return w
         if not math.isfinite(dmax):
             break
@@ -564,23 +600,39 @@ def _affine_scan(P: np.ndarray, q: np.ndarray, x0, reverse: bool = False
     """
     n = len(P)
     full = np.empty(q.shape[:-1] + (n + 1,))
-    out = full[..., ::-1] if reverse else full
-    p_min, p_max = (float(P.min()), float(P.max())) if n else (1.0, 1.0)
+    if n == 0:
+        full[..., 0] = 0.0 if x0 is None else x0
+        return full
+    p_min, p_max = float(P.min()), float(P.max())
     if reverse:
         P, q = P[::-1], q[..., ::-1]
-    out[..., 0] = 0.0 if x0 is None else x0
-    if n == 0:
+    if p_min > 0 and n * max(-math.log(p_min), math.log(p_max)) < 230.0:
+        # One chunk (the usual case); contiguous temporaries.
+        G = np.multiply.accumulate(P)
+        y = q / G
+        np.add.accumulate(y, axis=-1, out=y)
+        if x0 is not None:
+            x0 = np.asarray(x0, dtype=float)
+            y += x0[..., None] if x0.ndim else x0
+        y *= G
+        if reverse:
+            full[..., -1] = 0.0 if x0 is None else x0
+            full[..., -2::-1] = y
+        else:
+            full[..., 0] = 0.0 if x0 is None else x0
+            full[..., 1:] = y
         return full
+    out = full[..., ::-1] if reverse else full
+    out[..., 0] = 0.0 if x0 is None else x0
     if not p_min > 0:
         for k in range(n):
             out[..., k + 1] = P[k] * out[..., k] + q[..., k]
         return full
     worst = max(-math.log(p_min), math.log(p_max))
-    chunk = n if worst == 0.0 else max(16, int(230.0 / worst))
+    chunk = max(16, int(230.0 / worst))
     x = None if x0 is None else out[..., 0:1]
     for s in range(0, n, chunk):
         e = min(n, s + chunk)
-        # Contiguous temporaries (the reversed views are slow to write).
         G = np.multiply.accumulate(P[s:e])
         y = np.add.accumulate(q[..., s:e] / G, axis=-1)
         if x is not None:
@@ -630,7 +682,8 @@ def _mpc_constants(N: int, dt: float, f: float) -> _MpcConstants:
 
 
 def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
-            dt: float, *, q: float = 1.0, r: float = 1e-4, f: float = 1e6):
+            dt: float, *, q: float = 1.0, r: float = 1e-4, f: float = 1e6,
+            lam=None):
     """Linear MPC of the DCM over N = len(omega) - 1 steps, per axis.
 
     State [xi; xi_dot], input u = DCM acceleration, output y = VRP
@@ -644,12 +697,16 @@ def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
         xi0, xi_dot0: initial DCM position and velocity (3,).
         omega, omega_dot: (N + 1,) on the window (index 0 = now).
         vrp_ref, xi_ref, xi_dot_ref: reverse-time plan (N + 1, 3).
+        lam: omega^2 - omega_dot on the window if the caller has it
+            (computed here otherwise).
 
     Returns:
         (xi, xi_dot, vrp), each (N + 1, 3), index 0 = the initial state.
     """
     N = len(omega) - 1
-    c = omega / (omega * omega - omega_dot)                # -C_k[1]
+    if lam is None:
+        lam = omega * omega - omega_dot
+    c = omega / lam                                        # -C_k[1]
     dt2 = dt * dt
     k = _mpc_constants(N, float(dt), float(f))
     xi0 = np.asarray(xi0, float)
