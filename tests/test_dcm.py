@@ -15,7 +15,8 @@ import scipy.integrate
 import scipy.linalg
 
 import thor_drake.planning.dcm as mut
-from thor_drake.planning.footsteps import FootstepPlan, sole_center
+from thor_drake.planning.footsteps import (
+    FootstepPlan, foot_point, sole_center, stance_center)
 
 PLANS = Path(__file__).resolve().parents[1] / "diagrams" / "plans"
 G = mut.GRAVITY
@@ -440,3 +441,245 @@ def test_stored_ecmp_and_vrp_agree_through_eq_4_11(stairs, offset):
                                atol=1e-12)
     if any(offset):
         assert np.abs(traj.ecmp[:N] - traj.ecmp_nominal[:N]).max() > 1e-3
+
+
+# ---------------------------------------------------------------------------
+# The planner against a reference computed step by step
+# ---------------------------------------------------------------------------
+# _reference_plan is the planner as it was before its arithmetic was
+# restructured for speed: the blends evaluated by fancy indexing, omega by
+# the sequential RK2 loop, the DCM and CoM by their affine maps in (K, 3)
+# layout, the MPC's normal equations built in full and solved by
+# scipy.linalg.cho_factor.  The fast planner must agree with it to 1e-9.
+def _ref_eval(blend, t):
+    b = blend.breaks
+    i = np.clip(np.searchsorted(b, t, side="right") - 1, 0, len(b) - 2)
+    T = b[i + 1] - b[i]
+    s = np.clip((t - b[i]) / T, 0.0, 1.0)
+    inside = ((t >= b[0]) & (t <= b[-1])).astype(float)
+    if blend.degree == 3:
+        h = s * s * (3.0 - 2.0 * s)
+        hd = 6.0 * s * (1.0 - s) / T * inside
+        hdd = (6.0 - 12.0 * s) / (T * T) * inside
+    else:
+        s2 = s * s
+        h = s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
+        hd = 30.0 * s2 * (1.0 - s) ** 2 / T * inside
+        hdd = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (T * T) * inside
+    d = blend.end[i] - blend.start[i]
+    return (blend.start[i] + h[:, None] * d, hd[:, None] * d,
+            hdd[:, None] * d)
+
+
+def _ref_blends(plan, toe):
+    p = stance_center(plan.initial_left_foot, plan.initial_right_foot)
+    z = 0.5 * (plan.initial_left_foot[2] + plan.initial_right_foot[2]) \
+        + plan.com_height_m
+    br, e0, e1, z0, z1 = [], [], [], [], []
+    for ph in plan.phases():
+        if ph.kind == "double":
+            target = (stance_center(ph.left, ph.right)
+                      if ph.next_support == "both"
+                      else sole_center(ph.foot_pose(ph.next_support)))
+            zt = z
+        else:
+            target = foot_point(ph.foot_pose(ph.support), toe)
+            zt = ph.foot_pose(ph.support)[2] + plan.single_support_com_height_m
+        br.append(ph.t_start)
+        e0.append(p)
+        e1.append(target)
+        z0.append([z])
+        z1.append([zt])
+        p, z = target, zt
+    br.append(plan.duration_s)
+    br = np.array(br)
+    return (mut.PiecewiseBlend(br, np.array(e0), np.array(e1), 3),
+            mut.PiecewiseBlend(br, np.array(z0), np.array(z1), 5))
+
+
+def _ref_omega(a2, h, wf):
+    w = np.empty(len(a2))
+    w[-1] = wk = float(wf)
+    for k in range(len(a2) - 2, -1, -1):
+        f1 = wk * wk - a2[k + 1]                           # (eq. 4.16)
+        wt = wk - h * f1
+        wk = wk - 0.5 * h * (f1 + wt * wt - a2[k])
+        w[k] = wk
+    return w
+
+
+def _ref_scan(P, q, x0):
+    out = np.empty((len(P) + 1, q.shape[1]))
+    out[0] = x0
+    worst = float(np.max(np.abs(np.log(P))))
+    chunk = len(P) if worst == 0.0 else max(16, int(230.0 / worst))
+    x = out[0]
+    for s in range(0, len(P), chunk):
+        e = min(len(P), s + chunk)
+        Gc = np.cumprod(P[s:e])
+        out[s + 1:e + 1] = Gc[:, None] * (
+            x + np.cumsum(q[s:e] / Gc[:, None], axis=0))
+        x = out[e]
+    return out
+
+
+def _ref_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
+             dt, q, r, f):
+    N = len(omega) - 1
+    c = omega / (omega * omega - omega_dot)
+    dt2 = dt * dt
+    j = np.arange(N, dtype=float)
+    g = 0.5 * dt2 - c[1:] * dt + dt2 * j
+    s0 = N - j
+    s1 = np.cumsum(g[::-1])[::-1]
+    s2 = np.cumsum((g * g)[::-1])[::-1]
+    mx = np.maximum.outer(np.arange(N), np.arange(N))
+    PtP = (s2[mx] - dt2 * (j[:, None] + j[None, :]) * s1[mx]
+           + dt2 * dt2 * (j[:, None] * j[None, :]) * s0[mx])
+    y_free = (xi0[None, :] + (dt * np.arange(1, N + 1) - c[1:])[:, None]
+              * xi_dot0[None, :] - vrp_ref[1:])
+    t0 = np.cumsum(y_free[::-1], axis=0)[::-1]
+    t1 = np.cumsum((g[:, None] * y_free)[::-1], axis=0)[::-1]
+    Pty = t1 - dt2 * j[:, None] * t0
+    p_row = 0.5 * dt2 + (N - 1 - j) * dt2
+    v_row = np.full(N, dt)
+    e_pos = xi0 + N * dt * xi_dot0 - xi_ref[N]
+    e_vel = xi_dot0 - xi_dot_ref[N]
+    A_u = q * PtP + f * (p_row[:, None] * p_row[None, :]
+                         + v_row[:, None] * v_row[None, :])
+    A_u[np.diag_indices(N)] += r
+    b_u = -q * Pty - f * (p_row[:, None] * e_pos[None, :]
+                          + v_row[:, None] * e_vel[None, :])
+    u = scipy.linalg.cho_solve(scipy.linalg.cho_factor(A_u), b_u)
+    xi_dot = np.vstack([xi_dot0, xi_dot0 + np.cumsum(dt * u, axis=0)])
+    xi = np.vstack([xi0, xi0 + np.cumsum(dt * xi_dot[:-1] + 0.5 * dt2 * u,
+                                         axis=0)])
+    return xi, xi_dot, xi - c[:, None] * xi_dot
+
+
+def _reference_plan(plan, cfg, start_time=0.0, initial_dcm=None,
+                    horizontal_moment=None):
+    g, t_f, t0 = cfg.gravity, plan.duration_s, start_time
+    K = max(1, int(round((t_f - t0) / (cfg.dt_s or plan.dt_s))))
+    t = t0 + (t_f - t0) * np.arange(K + 1) / K
+    h = (t_f - t0) / K
+    eb, hb = _ref_blends(plan, cfg.toe_off_offset_m)
+    ecmp = _ref_eval(eb, t)[0].copy()
+    z, zd, zdd = (a[:, 0] for a in _ref_eval(hb, t))
+    if horizontal_moment is not None:
+        tau = np.broadcast_to(np.asarray(horizontal_moment, float), (K + 1, 2))
+        scale = 1.0 / (cfg.mass_kg * (g + zdd))
+        ecmp[:, 0] += scale * tau[:, 1]
+        ecmp[:, 1] -= scale * tau[:, 0]
+    alpha2 = (zdd + g) / (z - ecmp[:, 2])
+    if cfg.constant_omega:
+        omega = np.full(K + 1, math.sqrt(g / plan.com_height_m))
+        omega_dot = np.zeros(K + 1)
+    else:
+        omega = _ref_omega(alpha2, h, math.sqrt(alpha2[-1]))
+        omega_dot = omega * omega - alpha2
+    lam = omega * omega - omega_dot
+    vrp = ecmp.copy()
+    vrp[:, 2] += g / lam
+    a = omega - omega_dot / omega
+    a0, a1 = a[:-1], a[1:]
+    P = 1.0 - 0.5 * h * (a0 + a1) + 0.5 * h * h * a0 * a1
+    qq = 0.5 * h * ((a1 * (1.0 - h * a0))[:, None] * vrp[1:]
+                    + a0[:, None] * vrp[:-1])
+    xi_rev = _ref_scan(P[::-1], qq[::-1], vrp[-1])[::-1]
+    xi_dot_rev = a[:, None] * (xi_rev - vrp)
+    if initial_dcm is not None:
+        xi0 = np.asarray(initial_dcm, float)
+    elif t0 == 0.0:
+        xi0 = (plan.initial_com_position()
+               + plan.initial_com_velocity / omega[0])
+    else:
+        xi0 = xi_rev[0].copy()
+    N = min(K, int(round(cfg.mpc_window_s / h)))
+    dcm, dcm_dot, vrp_out = xi_rev.copy(), xi_dot_rev.copy(), vrp.copy()
+    if N > 0:
+        out = _ref_mpc(xi0, a[0] * (xi0 - vrp[0]), omega[:N + 1],
+                       omega_dot[:N + 1], vrp[:N + 1], xi_rev[:N + 1],
+                       xi_dot_rev[:N + 1], h, cfg.mpc_q, cfg.mpc_r,
+                       cfg.mpc_f)
+        dcm[:N + 1], dcm_dot[:N + 1], vrp_out[:N + 1] = out
+    x0 = plan.initial_com_position() if t0 == 0.0 else dcm[0]
+    w0, w1 = omega[:-1], omega[1:]
+    P = 1.0 - 0.5 * h * w0 - 0.5 * h * w1 * (1.0 - h * w0)
+    qq = 0.5 * h * ((w0 * (1.0 - h * w1))[:, None] * dcm[:-1]
+                    + w1[:, None] * dcm[1:])
+    com = _ref_scan(P, qq, x0)
+    ecmp_out = vrp_out.copy()
+    ecmp_out[:, 2] -= g / lam
+    return {"t": t, "ecmp_nominal": ecmp, "alpha": np.sqrt(alpha2),
+            "com_height_nominal": np.stack([z, zd, zdd], axis=1),
+            "omega": omega, "omega_dot": omega_dot, "vrp_nominal": vrp,
+            "dcm_reverse": xi_rev, "dcm_dot_reverse": xi_dot_rev,
+            "dcm": dcm, "dcm_dot": dcm_dot, "vrp": vrp_out,
+            "ecmp": ecmp_out, "com": com,
+            "com_dot": omega[:, None] * (dcm - com)}
+
+
+@pytest.mark.parametrize("name, kwargs, changes", [
+    ("bench_6s_flat", {}, {}),
+    ("fig4_5_stairs", {}, {}),
+    ("fig4_5_stairs", {}, {"dt_s": 0.0025}),
+    ("fig4_5_stairs", {"start_time": 0.7, "initial_dcm": [0.05, 0.01, 0.9]},
+     {}),
+    ("flat_4_steps", {"start_time": 0.7, "initial_dcm": [0.05, 0.01, 0.9]},
+     {}),
+    ("cinder_blocks", {"horizontal_moment": [3.0, -6.0]}, {}),
+    ("cinder_blocks", {}, {"constant_omega": True}),
+    ("walk_cement", {}, {"mpc_window_s": 0.0}),
+])
+def test_plan_matches_step_by_step_reference(name, kwargs, changes):
+    """Every array of the plan equals the reference to 1e-9 (m, m/s, rad/s;
+    observed <= 3e-10, in the MPC window's DCM velocity: the MPC's normal
+    equations weigh the final state by f = 1e6, so it turns the 1e-14
+    rounding-level difference of the two omega solvers into 1e-10)."""
+    plan = FootstepPlan.load(PLANS / f"{name}.yaml")
+    cfg = mut.DcmPlannerConfig(**changes)
+    traj = mut.plan_dcm(plan, cfg, **kwargs)
+    ref = _reference_plan(plan, cfg, **kwargs)
+    for key, want in ref.items():
+        got = getattr(traj, key)
+        assert got.shape == want.shape, key
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9,
+                                   err_msg=key)
+    # Outside the MPC window and the omega solve the arithmetic is the same
+    # operation for operation: the blends agree exactly.
+    for key in ("t", "ecmp_nominal", "alpha", "com_height_nominal"):
+        np.testing.assert_array_equal(getattr(traj, key), ref[key], key)
+
+
+def test_omega_newton_equals_sequential_rk2(stairs):
+    """The Newton solve of the RK2 steps (eq. 4.16) gives the sequential
+    recursion's omega to rounding: from alpha, from a poor start, and on a
+    40 s horizon (the product scan in chunks).  From a start so far off
+    that a slope is not positive it falls back to the sequential loop."""
+    traj = mut.plan_dcm(stairs)
+    a2 = traj.alpha ** 2
+    long = np.concatenate([a2] * 8)
+    for alpha2, h in ((a2, traj.dt), (a2, 0.5 * traj.dt), (long, traj.dt)):
+        want = _ref_omega(alpha2, h, math.sqrt(alpha2[-1]))
+        got = mut.reverse_rk2_omega(alpha2, h, math.sqrt(alpha2[-1]))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+        far = mut.reverse_rk2_omega(alpha2, h, math.sqrt(alpha2[-1]),
+                                    guess=np.full_like(alpha2, 1.0))
+        np.testing.assert_allclose(far, want, rtol=0, atol=1e-13)
+    # omega = 300 rad/s, h = 5 ms: f1 = 9e4, w~ = -150, slope = -2.
+    np.testing.assert_array_equal(
+        mut.reverse_rk2_omega(a2, traj.dt, traj.alpha[-1],
+                              guess=np.full_like(a2, 300.0)),
+        _ref_omega(a2, traj.dt, traj.alpha[-1]))
+
+
+def test_blend_eval_agrees_with_grid_path(stairs):
+    """PiecewiseBlend.eval (any times, outside the breaks too) equals the
+    step-by-step reference evaluation exactly."""
+    ecmp, height = mut.ecmp_plan(stairs), mut.com_height_plan(stairs)
+    t = np.concatenate([[-0.5], np.linspace(0.0, stairs.duration_s, 777),
+                        [stairs.duration_s + 1.0]])
+    for blend in (ecmp, height):
+        for got, want in zip(blend.eval(t), _ref_eval(blend, t)):
+            np.testing.assert_array_equal(got, want)

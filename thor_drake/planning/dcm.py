@@ -475,11 +475,12 @@ def reverse_rk2_omega(alpha2: np.ndarray, h: float, omega_f: float,
     (|phi''| <= 2 h (1 + h omega)), so the next residual is below
     h (1 + h omega) |d|^2; the iteration stops when that is below the
     rounding of one step (eps omega): the result is then the sequential
-    recursion's to rounding (1e-15 rad/s on the Sec. 4.6 plans, 3 to 4
+    recursion's to rounding (1e-14 rad/s on the Sec. 4.6 plans, 3 to 4
     iterations from alpha).  The step-by-step loop
-    (:func:`_reverse_rk2_omega_loop`) is the fallback if the scan is out
-    of range (a slope phi' <= 0, i.e. h omega >~ 1/2) or Newton does not
-    settle in 12 iterations.
+    (:func:`_reverse_rk2_omega_loop`) is the fallback if a slope phi' is
+    not positive (an iterate far from the solution: near it phi' =
+    (1 - h omega)^2 + (h omega)^2) or Newton does not settle in 12
+    iterations.
     """
     a2 = np.asarray(alpha2, dtype=float)
     n = len(a2) - 1
@@ -514,15 +515,19 @@ def reverse_rk2_omega(alpha2: np.ndarray, h: float, omega_f: float,
         slope *= mh
         slope += 1.0
         lo, hi = float(slope.min()), float(slope.max())
-        # d (reversed) = G * cumsum(res / G), G the running product of the
-        # slopes from the end; one chunk while G stays in [1e-100, 1e100].
-        if not (lo > 0.0 and n * max(-math.log(lo), math.log(hi)) < 230.0):
+        if not lo > 0.0:
             break
-        G = np.multiply.accumulate(slope[::-1])
-        d = res[::-1] / G
-        np.add.accumulate(d, out=d)
-        d *= G
-        wk_rev += d
+        if n * max(-math.log(lo), math.log(hi)) < 230.0:
+            # d (reversed) = G * cumsum(res / G), G the running product of
+            # the slopes from the end (in [1e-100, 1e100]: one chunk).
+            G = np.multiply.accumulate(slope[::-1])
+            d = res[::-1] / G
+            np.add.accumulate(d, out=d)
+            d *= G
+            wk_rev += d
+        else:
+            d = _affine_scan(slope, res, None, reverse=True)[:-1]
+            wk += d
         dmax = max(float(d.max()), -float(d.min()))
         if h * (1.0 + h * w_max) * dmax * dmax <= eps * w_max:
             return w
