@@ -358,13 +358,13 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
         ecmp[0] += scale * tau[:, 1]
         ecmp[1] -= scale * tau[:, 0]
     dz = z - ecmp[2]
-    if (dz <= 0.0).any():
+    if dz.min() <= 0.0:
         k = np.nonzero(dz <= 0.0)[0][0]
         raise InfeasiblePlanError(
             f"{plan.source}: CoM is not above the eCMP at t = {t[k]:.3f} s "
             f"(z_com - z_ecmp = {dz[k]:.3f} m)")
     alpha2 = (zdd + g) / dz                                # (eq. 4.15)
-    if (alpha2 <= cfg.beta).any():
+    if alpha2.min() <= cfg.beta:
         k = np.nonzero(alpha2 <= cfg.beta)[0][0]
         raise InfeasiblePlanError(
             f"{plan.source}: omega^2 - omega_dot = {alpha2[k]:.4g} <= beta "
@@ -380,13 +380,13 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     else:
         omega = reverse_rk2_omega(alpha2, h, alpha[-1], guess=alpha)
         omega_dot = omega * omega - alpha2                 # (eq. 4.15)
-    if (omega <= cfg.rho).any():
+    if omega.min() <= cfg.rho:
         k = np.nonzero(omega <= cfg.rho)[0][0]
         raise InfeasiblePlanError(
             f"{plan.source}: omega = {omega[k]:.4g} rad/s <= rho = "
             f"{cfg.rho:g} at t = {t[k]:.3f} s")
     lam = omega * omega - omega_dot                        # = alpha^2
-    if (lam <= cfg.beta).any():
+    if lam.min() <= cfg.beta:
         k = np.nonzero(lam <= cfg.beta)[0][0]
         raise InfeasiblePlanError(
             f"{plan.source}: omega^2 - omega_dot = {lam[k]:.4g} <= beta = "
@@ -728,7 +728,8 @@ def dcm_mpc(xi0, xi_dot0, omega, omega_dot, vrp_ref, xi_ref, xi_dot_ref,
     s1 = np.add.accumulate(g[::-1])[::-1]
     s2 = np.add.accumulate((g * g)[::-1])[::-1]
     lower = s2[:, None] - k.dt2_jl_sum * s1[:, None] + k.ptp_const
-    lower *= q
+    if q != 1.0:                                           # x * 1 is x
+        lower *= q
     lower += k.final
     lower.reshape(-1)[::N + 1] += r
     # Phi_0^y xi_0 - v_ys: C_i A^i xi_0 = xi_0 + (i dt - c_i) xi_dot_0.  The
