@@ -25,8 +25,8 @@ import numpy as np
 from thor_drake.errors import ThorInputError
 from thor_drake.schema import check_count, check_plot_path, writing
 
-#: Most planner runs for a median: 1000 runs of the 2 ms Sec. 4.6 case
-#: take 2 s (the ZmpPlanner benchmark runs each of its 4 timings this often).
+#: Most planner runs for a median: 1000 runs of the 1 ms Sec. 4.6 case
+#: take 1 s (the ZmpPlanner benchmark runs each of its 4 timings this often).
 MAX_REPEAT = 1000
 
 #: The 6 s benchmark plan of Sec. 4.6.

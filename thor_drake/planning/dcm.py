@@ -15,7 +15,9 @@ Planning (:func:`plan_dcm`), on a uniform grid of period ``dt`` (5 ms):
    support moves it by a quintic (zero end velocity and acceleration) to
    ``single_support_com_height_m`` above the support foot; double support
    holds it.  alpha(t) = sqrt((zdd + g) / (z - z_ecmp)) (eq. 4.15).
-3. omega: reverse-time RK2 (Heun) of eq. 4.16 from omega_f = alpha(t_f);
+3. omega: reverse-time RK2 (Heun) of eq. 4.16 from omega_f = alpha(t_f),
+   its step equations solved at once by Newton's method (each correction
+   an affine scan as in 4.), to the sequential recursion's rounding;
    omega_dot = omega^2 - alpha^2 (eq. 4.15), so omega^2 - omega_dot =
    alpha^2 exactly on the grid.  Checks omega > rho and omega^2 - omega_dot
    > beta (eq. 4.13 discussion) and names the first failing time.
@@ -218,9 +220,11 @@ class DcmTrajectory:
     first ``mpc_steps`` steps, reverse-time plan after it);
     ``dcm_reverse``, ``dcm_dot_reverse``, ``vrp_nominal`` and
     ``ecmp_nominal`` are the reverse-time plan alone; ``ecmp`` is the
-    final VRP through eq. 4.11 (the nominal eCMP after the MPC window).  ``com``/``com_dot`` come from forward
-    integration of eq. 4.7; ``com_height_nominal`` (K x 3: z, zd, zdd) is
-    the planned height.
+    final VRP through eq. 4.11 (the nominal eCMP after the MPC window).
+    ``com``/``com_dot`` come from forward integration of eq. 4.7;
+    ``com_height_nominal`` (K x 3: z, zd, zdd) is the planned height.
+    :func:`plan_dcm` fills the K x 3 arrays with transposes of its
+    3 x K work arrays (Fortran-ordered views).
     """
     t: np.ndarray
     ecmp: np.ndarray
@@ -341,11 +345,14 @@ def plan_dcm(plan: FootstepPlan, config: DcmPlannerConfig | None = None, *,
     c = np.searchsorted(t, b, side="left")
     c[0], c[-1] = 0, K + 1
     counts = c[1:] - c[:-1]
-    if counts.min() < 0:                                   # unsorted breaks
-        counts = np.bincount(ecmp_blend.segment(t), minlength=len(b) - 1)
+    if counts.min() >= 0:
+        def take(x):
+            return np.repeat(x.T, counts, axis=-1)
+    else:                                  # breaks out of order: index
+        piece = ecmp_blend.segment(t)
 
-    def take(x):
-        return np.repeat(x.T, counts, axis=-1)
+        def take(x):
+            return x.T[:, piece]
     T = take(b[1:] - b[:-1])
     s = np.minimum(np.maximum((t - take(b[:-1])) / T, 0.0), 1.0)
     inside = None if t[0] >= b[0] and t[-1] <= b[-1] else (
