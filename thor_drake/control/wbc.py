@@ -588,6 +588,22 @@ class WbcProblem:
     Usage: ``update(terms, task_rows, contact_upper)`` then ``solve()``.
     ``task_rows`` is a list of (J (k x 36), r (k,), w (k,)) with
     r = b - Jdot v (eq. 3.17): the cost is sum w (r - J qdd)^2.
+
+    The MathematicalProgram ``prog`` is the formulation: one quadratic
+    cost, one linear equality (eq. 3.13), one linear constraint (eq. 3.15
+    and the actuator forces) and one bounding box (eqs. 3.14, 3.16), each
+    bound to all of x in order.  ``update`` writes the tick's coefficients
+    into fixed buffers (``_Q``, ``_b``; ``_Aeq``, ``_beq``; ``_L``,
+    ``_lo``, ``_hi``; ``_lb``, ``_ub``), which are exactly the arguments
+    of the bindings' UpdateCoefficients / set_bounds.  OSQP, Clarabel and
+    proxsuite: the buffers go into the program every tick and the program
+    is solved (proxsuite from its read-back matrices).  quadprog: the
+    solve takes the same buffers through a layout cached per pattern of
+    pinned bounds (:class:`CachedQuadprog`), and the program is brought up
+    to date from them when it is read (``prog``, ``cost``, ``eq``,
+    ``lin``, ``box``, ``dense_matrices``), so whoever reads it sees the
+    QP of the last update (tests/test_wbc.py checks that the cached
+    quadprog arrays equal the layout of the program's own matrices).
     """
 
     def __init__(self, cfg: WbcConfig, cm: ControllerModel):
@@ -602,33 +618,30 @@ class WbcProblem:
         # Block-diagonal basis for all 8 points: (24, 32).
         self.Beta = np.kron(np.eye(NUM_CONTACTS), self.beta)
         self._beta_tiled = np.tile(self.beta, NUM_CONTACTS)
-        self.prog = MathematicalProgram()
-        self.x = self.prog.NewContinuousVariables(self.nx, "x")
+        self._prog = MathematicalProgram()
+        self.x = self._prog.NewContinuousVariables(self.nx, "x")
         nx = self.nx
-        self.cost = self.prog.AddQuadraticCost(
+        self._cost = self._prog.AddQuadraticCost(
             np.eye(nx), np.zeros(nx), self.x, is_convex=True)
-        self.eq = self.prog.AddLinearEqualityConstraint(
+        self._eq = self._prog.AddLinearEqualityConstraint(
             np.zeros((6, nx)), np.zeros(6), self.x)
         # Actuator-force rows for the parallel pairs (hip yaw-roll, ankle
         # pitch-roll) from the SEA mechanism geometry.
         self.pairs = self._parallel_pairs()
         self.n_ineq = cv.NUM_CONTROLLED + 2 * len(self.pairs)
-        self.lin = self.prog.AddLinearConstraint(
+        self._lin = self._prog.AddLinearConstraint(
             np.zeros((self.n_ineq, nx)), np.full(self.n_ineq, -np.inf),
             np.full(self.n_ineq, np.inf), self.x)
-        self.box = self.prog.AddBoundingBoxConstraint(
+        self._box = self._prog.AddBoundingBoxConstraint(
             np.full(nx, -np.inf), np.full(nx, np.inf), self.x)
+        self._stale = False
         self.last_x = None
         self.last_result = None
-        self._L = np.zeros((self.n_ineq, nx))
-        self._lo = np.zeros(self.n_ineq)
-        self._hi = np.zeros(self.n_ineq)
         W = cfg.weights
         self._Q0 = np.diag(np.concatenate([
             np.full(nv, 2.0 * W.qdd_regularization),
             np.full(nx - nv, 2.0 * W.rho_regularization)]))
         self._setup_solver()
-        self._setup_buffers()
         self.terms = None
         self.leg_actuation = None
         try:
@@ -637,6 +650,47 @@ class WbcProblem:
             self.leg_actuation = make_leg_actuation()
         except Exception:  # pragma: no cover - module being written
             self.leg_actuation = None
+        self._setup_buffers()
+
+    # -- the program (brought up to date from the buffers when read) --------
+    @property
+    def prog(self):
+        """The MathematicalProgram, holding the last update's QP."""
+        self._sync()
+        return self._prog
+
+    @property
+    def cost(self):
+        self._sync()
+        return self._cost
+
+    @property
+    def eq(self):
+        self._sync()
+        return self._eq
+
+    @property
+    def lin(self):
+        self._sync()
+        return self._lin
+
+    @property
+    def box(self):
+        self._sync()
+        return self._box
+
+    def _sync(self):
+        """Writes the coefficient buffers into the program's bindings (one
+        call per binding) if an update has not reached it yet."""
+        if not self._stale:
+            return
+        self._cost.evaluator().UpdateCoefficients(self._Q, self._b, 0.0,
+                                                  True)
+        self._eq.evaluator().UpdateCoefficients(self._Aeq, self._beq)
+        self._lin.evaluator().UpdateCoefficients(self._L, self._lo,
+                                                 self._hi)
+        self._box.evaluator().set_bounds(self._lb, self._ub)
+        self._stale = False
 
     def _parallel_pairs(self):
         """[(port index a, port index b)] of the parallel pairs."""
@@ -657,6 +711,8 @@ class WbcProblem:
         self.options = SolverOptions()
         self.dense = None
         self._ok_status = str(SolutionResult.kSolutionFound)
+        # quadprog reads the buffers; every other solver the program.
+        self._eager_sync = cfg.solver != "quadprog"
         if cfg.solver == "osqp":
             self.solver = OsqpSolver()
             sid = self.solver.solver_id()
@@ -698,15 +754,33 @@ class WbcProblem:
     def _setup_buffers(self):
         """Coefficient buffers written in place every tick (Drake copies
         them in UpdateCoefficients / set_bounds), the constant parts set
-        once, and the index arrays of the parallel-pair rows."""
+        once, and the index arrays of the parallel-pair rows.  The rows
+        [Aeq; L] share one array and the bounds [beq, lo, hi, lb, ub] one
+        vector, so the quadprog layout gathers each in one call."""
         cm, nv, nx = self.cm, self.nv, self.nx
         n = cv.NUM_CONTROLLED
+        ni = self.n_ineq
         self._Q = self._Q0.copy()
+        self._Qv = self._Q[:nv, :nv]
         self._q0_diag = np.diag(self._Q0)[:nv].copy()
-        self._diag_nv = (np.arange(nv), np.arange(nv))
+        # The diagonal of the qdd block, as a view.
+        self._Qv_diag = self._Q.reshape(-1)[::nx + 1][:nv]
         self._b = np.zeros(nx)
-        self._Aeq = np.zeros((6, nx))
+        self._b_v = self._b[:nv]
+        self._rows = np.zeros((6 + ni, nx))
+        self._Aeq = self._rows[:6]
+        self._L = self._rows[6:]
         self._Aeq[3:6, nv:] = -self._beta_tiled
+        # Aeq[0:3, rho] as (3, 8 contacts, 4 edges), a view.
+        self._Aeq_top = self._Aeq[0:3, nv:].reshape(3, NUM_CONTACTS, BASIS)
+        self._bounds = np.zeros(6 + 2 * ni + 2 * nx)
+        o = np.cumsum([0, 6, ni, ni, nx, nx])
+        self._beq, self._lo, self._hi, self._lb, self._ub = (
+            self._bounds[o[i]:o[i + 1]] for i in range(5))
+        self._lb[:] = -np.inf
+        self._ub[:] = np.inf
+        self._lb[nv:] = 0.0
+        self._ub_rho = self._ub[nv:].reshape(NUM_CONTACTS, BASIS)
         self._w_g = np.array([0, 0, 0, 0, 0, -cm.mass * GRAVITY])
         # r x beta_j is linear in r: skew(r) @ beta = sum_k r_k E_k beta.
         E = np.zeros((3, 3, 3))
@@ -715,13 +789,31 @@ class WbcProblem:
             e[k] = 1.0
             E[k] = skew(e)
         self._E_beta = (E @ self.beta).reshape(3, 3 * BASIS)
-        self._lb = np.full(nx, -np.inf)
-        self._ub = np.full(nx, np.inf)
-        self._lb[nv:] = 0.0
+        self._neg_Beta = -self.Beta
+        self._JcT_beta = np.empty((nv, NUM_CONTACTS * BASIS))
+        self._lim = cm.effort * self.cfg.torque_limit_scale
+        T = self.cfg.joint_range_horizon_s
+        self._range_T = T
+        self._range_k = 2.0 / T ** 2
+        self._t0 = np.zeros(n)
         self._pa = np.array([a for a, _ in self.pairs], int)
         self._pb = np.array([b for _, b in self.pairs], int)
         self._rows_a = n + 2 * np.arange(len(self.pairs))
         self._rows_b = self._rows_a + 1
+        # Pair rows = K @ torque rows, K (2 pairs, n) with the entries of
+        # J_l^-T at (row a, a), (a, b), (b, a), (b, b) of each pair.
+        k = len(self.pairs)
+        self._K = np.zeros((2 * k, n))
+        ra, rb = 2 * np.arange(k), 2 * np.arange(k) + 1
+        pa, pb = self._pa, self._pb
+        self._K_flat = np.concatenate([ra * n + pa, ra * n + pb,
+                                       rb * n + pa, rb * n + pb])
+        # Entries of the leg-actuation Jacobian (12 x 12, flat) read per
+        # tick: [j11, j12, j21, j22] of every pair.
+        self._J_flat = np.concatenate([pa * 12 + pa, pa * 12 + pb,
+                                       pb * 12 + pa, pb * 12 + pb])
+        self._pair_ok = self.leg_actuation is not None and bool(
+            np.all(self._pb < 12))
 
     # -- matrices ----------------------------------------------------------
     def contact_wrench_map(self, terms: DynamicsTerms) -> np.ndarray:
@@ -762,67 +854,64 @@ class WbcProblem:
         w = np.concatenate([t[2] for t in task_rows])
         JW = J.T * w
         # Q = Q0 + 2 J^T W J (Q0 diagonal; its rho block is constant).
-        Q = self._Q
-        Qv = Q[:nv, :nv]
-        np.multiply(JW @ J, 2.0, out=Qv)
-        Qv[self._diag_nv] += self._q0_diag
-        b = self._b
-        b[:nv] = -2.0 * (JW @ r)
-        self.cost.evaluator().UpdateCoefficients(Q, b, 0.0, True)
+        np.multiply(JW @ J, 2.0, out=self._Qv)
+        self._Qv_diag += self._q0_diag
+        np.multiply(JW @ r, -2.0, out=self._b_v)
         # (eq. 3.13): A qdd - G rho = w_g - Adot v.
         Aeq = self._Aeq
         Aeq[:, :nv] = terms.A
-        Aeq[0:3, nv:] = -self._wrench_top(terms)
-        self.eq.evaluator().UpdateCoefficients(Aeq, self._w_g - terms.Adot_v)
-        # (eq. 3.15) via (eq. 3.18), and |J_l^-T tau| <= f_max.
-        Tq, Tr, t0 = self.torque_map(terms)
-        self._tmap = (Tq, Tr, t0)
-        lim = cm.effort * cfg.torque_limit_scale
+        rc = terms.p_corners - terms.com                 # (8, 3)
+        np.negative((rc @ self._E_beta).reshape(
+            NUM_CONTACTS, 3, BASIS).transpose(1, 0, 2), out=self._Aeq_top)
+        np.subtract(self._w_g, terms.Adot_v, out=self._beq)
+        # (eq. 3.15) via (eq. 3.18): tau = [M qdd + C - J_c^T Beta rho]_vi,
+        # and |J_l^-T tau| <= f_max.
+        vi = cm.vi
         n = cv.NUM_CONTROLLED
         L = self._L
-        L[:n, :nv] = Tq
-        L[:n, nv:] = Tr
+        L[:n, :nv] = terms.M[vi]
+        np.matmul(terms.Jc.T, self._neg_Beta, out=self._JcT_beta)
+        L[:n, nv:] = self._JcT_beta[vi]
+        t0 = self._t0
+        t0[:] = terms.C[vi]
         lo, hi = self._lo, self._hi
-        lo[:n] = -lim - t0
-        hi[:n] = lim - t0
+        np.subtract(-self._lim, t0, out=lo[:n])
+        np.subtract(self._lim, t0, out=hi[:n])
         if self.pairs:
             # Row pair i = J_l^-T (2x2, explicit inverse) times the pair's
             # torque rows: [[c11, c12], [c21, c22]] @ [L_a; L_b].
-            c11, c12, c21, c22 = self._pair_inverse_transposes(terms.q)
-            pa, pb = self._pa, self._pb
-            La, Lb = L[pa], L[pb]
-            ra, rb = self._rows_a, self._rows_b
-            L[ra] = c11[:, None] * La + c12[:, None] * Lb
-            L[rb] = c21[:, None] * La + c22[:, None] * Lb
+            K = self._K
+            K.reshape(-1)[self._K_flat] = self._pair_inverse_transposes(
+                terms.q)
+            np.matmul(K, L[:n], out=L[n:])
+            f0 = K @ t0
             fmax = cfg.actuator_force_limit_n
-            ta, tb = t0[pa], t0[pb]
-            fa = c11 * ta + c12 * tb
-            fb = c21 * ta + c22 * tb
-            lo[ra], hi[ra] = -fmax - fa, fmax - fa
-            lo[rb], hi[rb] = -fmax - fb, fmax - fb
-        self.lin.evaluator().UpdateCoefficients(L, lo, hi)
+            np.subtract(-fmax, f0, out=lo[n:])
+            np.subtract(fmax, f0, out=hi[n:])
         # (eq. 3.14) joint range, (eq. 3.16) rho >= 0.
-        T = cfg.joint_range_horizon_s
-        lb, ub = self._lb, self._ub
-        lb[cm.vi] = (cm.lower - terms.q - T * terms.qj) * 2.0 / T ** 2
-        ub[cm.vi] = (cm.upper - terms.q - T * terms.qj) * 2.0 / T ** 2
-        ub[nv:] = np.repeat(np.asarray(contact_upper, float), BASIS)
-        self.box.evaluator().set_bounds(lb, ub)
+        s = terms.q + self._range_T * terms.qj
+        k = self._range_k
+        self._lb[vi] = (cm.lower - s) * k
+        self._ub[vi] = (cm.upper - s) * k
+        self._ub_rho[:] = np.asarray(contact_upper, float)[:, None]
+        self._stale = True
+        if self._eager_sync:
+            self._sync()
 
     def _pair_inverse_transposes(self, q_ports):
-        """Entries (c11, c12, c21, c22), each (pairs,), of J_l^-T per
-        parallel pair at the current joint angles (explicit 2x2 inverses
-        of the pair blocks of the leg-actuation Jacobian)."""
-        k = len(self.pairs)
-        if self.leg_actuation is None:
-            z = np.zeros(k)
-            return z, z, z, z
+        """(4 pairs,) entries [c11, c12, c21, c22] (each one per pair) of
+        J_l^-T per parallel pair at the current joint angles (explicit
+        2x2 inverses of the pair blocks of the leg-actuation Jacobian)."""
+        if not self._pair_ok:
+            return np.zeros(4 * len(self.pairs))
         J = self.leg_actuation.jacobian(np.asarray(q_ports[:12], float))
-        pa, pb = self._pa, self._pb
-        j11, j12, j21, j22 = J[pa, pa], J[pa, pb], J[pb, pa], J[pb, pb]
+        j = J.reshape(-1)[self._J_flat].reshape(4, -1)
+        j11, j12, j21, j22 = j
         det = j11 * j22 - j12 * j21
         # inv(J)^T = [[j22, -j21], [-j12, j11]] / det
-        return j22 / det, -j21 / det, -j12 / det, j11 / det
+        return (j[::-1] * self._inv_sign / det).reshape(-1)
+
+    _inv_sign = np.array([[1.0], [-1.0], [-1.0], [1.0]])
 
     # -- dense matrices from the program itself ------------------------------
     def dense_matrices(self):
@@ -841,7 +930,8 @@ class WbcProblem:
         cfg = self.cfg
         t0 = time.perf_counter()
         if cfg.solver in ("osqp", "clarabel"):
-            result = self.solver.Solve(self.prog, self.last_x, self.options)
+            result = self.solver.Solve(self._prog, self.last_x,
+                                       self.options)
             self.last_result = result      # solver details (bench wbc)
             ok = result.is_success()
             # self.x is every decision variable of the program, in order,
@@ -865,11 +955,11 @@ class WbcProblem:
                                np.full(cv.NUM_CONTROLLED, np.nan), dt,
                                status if not ok else "non-finite output")
         self.last_x = x
-        qdd, rho = x[:nv], x[nv:]
-        Tq, Tr, t0 = self._tmap
-        tau = Tq @ qdd + Tr @ rho + t0                          # (eq. 3.18)
+        rho = x[nv:]
+        # (eq. 3.18): the torque rows of L are [T_q, T_rho].
+        tau = self._L[:cv.NUM_CONTROLLED] @ x + self._t0
         f = (self.Beta @ rho).reshape(NUM_CONTACTS, 3)          # (eq. 3.11)
-        return WbcSolution(True, qdd, rho, f, tau, dt, status)
+        return WbcSolution(True, x[:nv], rho, f, tau, dt, status)
 
     def _solve_proxsuite(self):
         from proxsuite import proxqp
@@ -891,8 +981,145 @@ class WbcProblem:
 
     def _solve_quadprog(self):
         if self.dense is None:
-            self.dense = DenseQuadprog()
-        return self.dense.solve(*self.dense_matrices())
+            self.dense = CachedQuadprog(self)
+        return self.dense.solve()
+
+
+def _layout_masks(l, u, lb, ub):
+    """(el, eb, fl, fu, bl, bu) of the quadprog layout: pinned rows
+    (l == u) and bounds, then the finite one-sided ones."""
+    el, eb = l == u, lb == ub          # pinned rows -> equalities
+    fl, fu = np.isfinite(l) & ~el, np.isfinite(u) & ~el
+    bl, bu = np.isfinite(lb) & ~eb, np.isfinite(ub) & ~eb
+    return el, eb, fl, fu, bl, bu
+
+
+class CachedQuadprog:
+    """quadprog on the coefficient buffers of a :class:`WbcProblem`, with
+    the constraint layout of :class:`DenseQuadprog` (same columns in the
+    same order, the same ``meq``) built once per pattern of pinned
+    bounds and kept.
+
+    The pattern can only change through the bounds: which rows of L have
+    finite or equal l, u depends on the torque limits and f_max, which
+    are constants of the config, and which joint bounds are finite on the
+    joint limits; ``lb == ub`` (the rho of an unloaded corner, pinned to
+    0 <= rho <= 0) is the key.  Per tick the general columns are
+    [Aeq; L] rows gathered into the stored matrix (the identity columns
+    of the bounds are written when the layout is built) and the right
+    side is one gather of [beq, lo, hi, lb, ub] times the column signs.
+
+    G is handed over factorized (quadprog's ``factorized=True``: its
+    argument is R^-1 with G = R'R).  G = blockdiag(Q_qdd, Q_rho): no task
+    row involves rho, so Q_rho is the constant 2 lambda_rho I and
+    R^-1 = blockdiag(inverse Cholesky factor of the 36 x 36 Q_qdd,
+    (2 lambda_rho)^-1/2 I) -- the factorization quadprog would do on the
+    68 x 68 G, done on the block that changes.
+    """
+
+    #: Most layouts kept (one per pinned pattern; a walk has a few).
+    MAX_LAYOUTS = 64
+
+    def __init__(self, problem: WbcProblem):
+        import quadprog
+        from scipy.linalg.lapack import dpotrf, dtrtri
+
+        self._solve_qp = quadprog.solve_qp
+        self._dpotrf, self._dtrtri = dpotrf, dtrtri
+        self.p = problem
+        nv, nx = problem.nv, problem.nx
+        self._layouts = {}
+        self._key = None
+        self._meq = None
+        q0 = np.diag(problem._Q0)
+        if np.any(problem._Q[nv:, :] != problem._Q0[nv:, :]):
+            raise ValueError("CachedQuadprog: the rho block of Q must be "
+                             "the constant regularisation")
+        self._Rinv = np.zeros((nx, nx))
+        self._Rinv[nv:, nv:] = np.diag(1.0 / np.sqrt(q0[nv:]))
+        self._Rinv_v = self._Rinv[:nv, :nv]
+        self._a = np.zeros(nx)
+
+    def _layout(self, key):
+        p = self.p
+        nv, nx, ni = p.nv, p.nx, p.n_ineq
+        el, eb, fl, fu, bl, bu = _layout_masks(p._lo, p._hi, p._lb, p._ub)
+        counts = [6, el.sum(), eb.sum(), fl.sum(), fu.sum(), bl.sum(),
+                  bu.sum()]
+        e = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+        Ct = np.zeros((nx, e[-1]), order="F")
+        I = np.eye(nx)
+        Ct[:, e[2]:e[3]] = I[eb].T
+        Ct[:, e[5]:e[6]] = I[bl].T
+        Ct[:, e[6]:e[7]] = -I[bu].T
+        # Row blocks of [Aeq; L] (row 6 + i is L row i): (columns, rows,
+        # negated), a slice where the rows are consecutive.
+        blocks = []
+        for (c0, c1), rows, neg in (
+                ((e[0], e[1]), np.arange(6), False),
+                ((e[1], e[2]), 6 + np.flatnonzero(el), False),
+                ((e[3], e[4]), 6 + np.flatnonzero(fl), False),
+                ((e[4], e[5]), 6 + np.flatnonzero(fu), True)):
+            if rows.size == 0:
+                continue
+            if rows[-1] - rows[0] + 1 == rows.size:
+                rows = slice(int(rows[0]), int(rows[-1]) + 1)
+            blocks.append((slice(int(c0), int(c1)), rows, neg))
+        # Right side: offsets of beq, lo, hi, lb, ub in p._bounds.
+        o_lo, o_hi = 6, 6 + ni
+        o_lb, o_ub = 6 + 2 * ni, 6 + 2 * ni + nx
+        idx = np.concatenate([
+            np.arange(6), o_lo + np.flatnonzero(el),
+            o_lb + np.flatnonzero(eb), o_lo + np.flatnonzero(fl),
+            o_hi + np.flatnonzero(fu), o_lb + np.flatnonzero(bl),
+            o_ub + np.flatnonzero(bu)]).astype(int)
+        sign = np.ones(idx.size)
+        sign[e[4]:e[5]] = -1.0
+        sign[e[6]:e[7]] = -1.0
+        meq = 6 + int(counts[1]) + int(counts[2])
+        if len(self._layouts) >= self.MAX_LAYOUTS:
+            self._layouts.clear()
+        lay = (Ct, blocks, idx, sign, np.zeros(idx.size), meq)
+        self._layouts[key] = lay
+        return lay
+
+    def arrays(self):
+        """(R^-1, a, C, b, meq) of quadprog's solve_qp(G=R^-1, a, C, b,
+        meq, factorized=True) for the problem's current buffers, or None
+        if Q_qdd is not positive definite."""
+        p = self.p
+        key = (p._lb == p._ub).tobytes()
+        lay = self._layouts.get(key)
+        if lay is None:
+            lay = self._layout(key)
+        Ct, blocks, idx, sign, bv, meq = lay
+        rows = p._rows
+        for cols, r, neg in blocks:
+            if neg:
+                np.negative(rows[r].T, out=Ct[:, cols])
+            else:
+                Ct[:, cols] = rows[r].T
+        np.multiply(p._bounds[idx], sign, out=bv)
+        self._meq = meq
+        U, info = self._dpotrf(p._Qv, lower=0, clean=1)
+        if info != 0:
+            return None
+        Ui, info = self._dtrtri(U, lower=0)
+        if info != 0:
+            return None
+        self._Rinv_v[:] = Ui
+        np.negative(p._b, out=self._a)
+        return self._Rinv, self._a, Ct, bv, meq
+
+    def solve(self):
+        m = self.arrays()
+        if m is None:
+            return False, None, "matrix G is not positive definite"
+        try:
+            x = self._solve_qp(*m, factorized=True)[0]
+        except ValueError as e:
+            return False, None, str(e)
+        return True, x, "solved"
 
 
 class DenseQuadprog:
@@ -910,15 +1137,15 @@ class DenseQuadprog:
     first 3 s, although the QP is feasible.  The
     constraint matrix lives in a buffer whose identity (bound) columns
     are rewritten only when the pattern of finite and pinned bounds
-    changes."""
+    changes.  (The controller solves through :class:`CachedQuadprog`,
+    the same layout on its coefficient buffers; this class takes any
+    QP's matrices, e.g. those read back from the program.)"""
 
     def __init__(self):
         self._key = None
 
     def _layout(self, n, Aeq, l, u, lb, ub):
-        el, eb = l == u, lb == ub          # pinned rows -> equalities
-        fl, fu = np.isfinite(l) & ~el, np.isfinite(u) & ~el
-        bl, bu = np.isfinite(lb) & ~eb, np.isfinite(ub) & ~eb
+        el, eb, fl, fu, bl, bu = _layout_masks(l, u, lb, ub)
         key = (n, Aeq.shape[0], el.tobytes(), eb.tobytes(), fl.tobytes(),
                fu.tobytes(), bl.tobytes(), bu.tobytes())
         if key == self._key:
