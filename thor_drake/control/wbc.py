@@ -388,7 +388,12 @@ def skew(r) -> np.ndarray:
 # ---------------------------------------------------------------------------
 @dataclass
 class DynamicsTerms:
-    """Everything the QP needs at one state (controller model, world)."""
+    """Everything the QP needs at one state (controller model, world).
+
+    The sole-frame terms ``J_foot``, ``Jdot_v_foot``, ``X_foot`` and
+    ``V_foot`` (only the swing-foot and foot-hold tasks use them) are
+    computed on first use, at this state: a double-support tick does not
+    compute them."""
     M: np.ndarray            # (36, 36)
     C: np.ndarray            # (36,) C(q, v) v - tau_g  (eq. 3.1's C)
     A: np.ndarray            # (6, 36) centroidal momentum matrix [k; l]
@@ -399,14 +404,39 @@ class DynamicsTerms:
     Jc: np.ndarray           # (24, 36) corner Jacobians (left 4, right 4)
     Jcdot_v: np.ndarray      # (24,)
     p_corners: np.ndarray    # (8, 3) corner positions in world
-    J_foot: list             # 2 x (6, 36) sole-frame origin [w; v]
-    Jdot_v_foot: list        # 2 x (6,)
-    X_foot: list             # 2 x (R (3x3), p (3,)) sole_frame pose
-    V_foot: list             # 2 x (6,) [w; v]
     R_pelvis: np.ndarray     # (3, 3)
     q: np.ndarray            # (30,) joint positions, port order
     v: np.ndarray            # (36,) generalized velocity
     qj: np.ndarray           # (30,) joint velocities, port order
+    #: (controller model, state x) the sole-frame terms are computed from.
+    source: tuple = dc.field(default=None, repr=False)
+    _feet: tuple = dc.field(default=None, repr=False)
+
+    def _foot_terms(self):
+        if self._feet is None:
+            model, x = self.source
+            self._feet = model.foot_terms(x)
+        return self._feet
+
+    @property
+    def J_foot(self) -> list:
+        """2 x (6, 36): sole-frame origin Jacobian [w; v]."""
+        return self._foot_terms()[0]
+
+    @property
+    def Jdot_v_foot(self) -> list:
+        """2 x (6,): its bias acceleration."""
+        return self._foot_terms()[1]
+
+    @property
+    def X_foot(self) -> list:
+        """2 x (R (3, 3), p (3,)): sole-frame pose."""
+        return self._foot_terms()[2]
+
+    @property
+    def V_foot(self) -> list:
+        """2 x (6,): sole-frame velocity [w; v]."""
+        return self._foot_terms()[3]
 
 
 class ControllerModel:
@@ -454,28 +484,46 @@ class ControllerModel:
         return self.plant.GetPositionsAndVelocities(ctx).copy()
 
     def _setup_fast_path(self):
-        """Constants of :meth:`terms`: the Jacobian arguments, and the
-        offset points of both soles (4 QP corners + the sole-frame origin,
-        in the sole body frame) stacked as (5, 3) for one batched
-        rigid-offset transfer per tick."""
+        """Constants of :meth:`terms`: the Jacobian arguments."""
         from pydrake.multibody.tree import JacobianWrtVariable
 
         self._kV = JacobianWrtVariable.kV
         self._W = self.plant.world_frame()
         self._zero3 = np.zeros(3)
         self._X = np.eye(6)
-        self._corners_key = None
+        p = self.plant
+        self._g_W = p.gravity_field().gravity_vector()
+        # tau_g = M[3:6]^T g (terms) needs the base's linear velocity in
+        # world axes at the pelvis origin: checked at a rotated, moved
+        # posture with bent joints.
+        ctx = p.CreateDefaultContext()
+        q = p.GetPositions(ctx)
+        q[self.base_q:self.base_q + 4] = [0.9, 0.1, -0.3, 0.3]
+        q[self.base_q:self.base_q + 4] /= np.linalg.norm(
+            q[self.base_q:self.base_q + 4])
+        q[self.base_q + 4:self.base_q + 7] = [0.3, -0.2, 0.9]
+        q[self.qi] = np.clip(0.3 * np.sin(np.arange(len(self.qi)) + 1.0),
+                             self.lower, self.upper)
+        p.SetPositions(ctx, q)
+        tau_g = p.CalcGravityGeneralizedForces(ctx)
+        err = np.abs(tau_g - self._g_W @ p.CalcMassMatrix(ctx)[3:6]).max()
+        if not err <= 1e-9 * max(1.0, np.abs(tau_g).max()):
+            raise ThorInputError("controller model: gravity forces are not "
+                                 "M[3:6]^T g (base velocity layout)")
 
-    def _offsets(self):
-        # ``corners`` is a public attribute (WbcCore and tests set it), so
-        # the stacked offsets are rebuilt whenever it changes.
-        c = self.corners
-        key = (id(c), c.tobytes())
-        if key != self._corners_key:
-            self._pts = np.ascontiguousarray(np.vstack(
-                [np.asarray(c, float).T, SOLE_FRAME_OFFSET]).T)   # (3, 5)
-            self._corners_key = key
-        return self._pts
+    @property
+    def corners(self) -> np.ndarray:
+        """(3, 4) contact points of each sole, in the sole body frame.
+        Assigning copies them (read-only: an in-place change would not
+        reach :meth:`terms`' per-foot point arrays)."""
+        return self._corners
+
+    @corners.setter
+    def corners(self, c):
+        c = np.array(c, float)
+        c.flags.writeable = False
+        self._corners = c
+        self._pts = (c, c)
 
     def foot_offsets(self, points) -> np.ndarray:
         """(2, 3, 5) per-sole offsets for :meth:`terms`: each foot's four
@@ -489,21 +537,25 @@ class ControllerModel:
 
     def terms(self, x: np.ndarray, offsets=None) -> DynamicsTerms:
         """Dynamics terms at ``x`` (one SetPositionsAndVelocities; per sole
-        one spatial Jacobian, one bias acceleration and one pose; the
-        corners and the sole-frame origin are rigid offsets from them).
-        ``offsets``: None (both soles' points are ``corners``) or a
-        :meth:`foot_offsets` array (per-foot contact points)."""
+        the translational Jacobian, bias acceleration and positions of its
+        four contact points, each one plant call; the sole-frame terms on
+        first use, :meth:`foot_terms`).  ``offsets``: None (both soles'
+        points are ``corners``) or a :meth:`foot_offsets` array (per-foot
+        contact points)."""
         p, ctx = self.plant, self.context
-        kV, W, zero3 = self._kV, self._W, self._zero3
+        kV, W = self._kV, self._W
+        x = np.array(x, float)
         p.SetPositionsAndVelocities(ctx, x)
         v = x[self.nq:]
         M = p.CalcMassMatrix(ctx)
         Cv = p.CalcBiasTerm(ctx)
-        C = Cv - p.CalcGravityGeneralizedForces(ctx)
+        # tau_g = sum_i J_i^T m_i g = (m J_com)^T g = M[3:6]^T g: the base
+        # linear rows of M are m J_com (world-axis base velocity, checked
+        # against CalcGravityGeneralizedForces in __init__).
+        C = Cv - self._g_W @ M[3:6]
         com = p.CalcCenterOfMassPositionInWorld(ctx)
-        com_dot = p.CalcCenterOfMassTranslationalVelocityInWorld(ctx)
-        X_WP = self.pelvis.EvalPoseInWorld(ctx)
-        r = com - X_WP.translation()
+        X_WP = self.pelvis.EvalPoseInWorld(ctx).GetAsMatrix34()
+        r = com - X_WP[:, 3]
         # X = [[I, -[r]x], [0, I]], written in place.
         X = self._X
         X[0, 4], X[0, 5] = r[2], -r[1]
@@ -511,60 +563,43 @@ class ControllerModel:
         X[2, 3], X[2, 4] = r[1], -r[0]
         A = X @ M[0:6, :]
         Adot_v = X @ Cv[0:6]
-        nv = self.nv
-        pts = self._offsets() if offsets is None else offsets
-        # One spatial Jacobian and bias per sole body (at its origin Bo,
-        # world frame); the corners and the sole-frame origin are rigid
-        # offsets r (world axes) from Bo:
-        #   J_r = J_v - [r]x J_w,  bias_r = a_v - [r]x a_w + w x (w x r).
-        J6 = np.empty((2, 6, nv))
-        a6 = np.empty((2, 6))
-        Rs = np.empty((2, 3, 3))
-        ps = np.empty((2, 3))
+        h = A @ v
+        pts = self._pts if offsets is None else (offsets[0][:, 0:4],
+                                                 offsets[1][:, 0:4])
+        Jc = np.empty((2 * 3 * 4, self.nv))
+        Jcd = np.empty((2, 4, 3))
+        pc = np.empty((2, 4, 3))
         for k in range(2):
-            fb = self.sole_body[k]
-            J6[k] = p.CalcJacobianSpatialVelocity(ctx, kV, fb, zero3, W, W)
-            a = p.CalcBiasSpatialAcceleration(ctx, kV, fb, zero3, W, W)
-            a6[k, 0:3] = a.rotational()
-            a6[k, 3:6] = a.translational()
-            X_WS = fb.CalcPoseInWorld(ctx)
-            Rs[k] = X_WS.rotation().matrix()
-            ps[k] = X_WS.translation()
-        V6 = J6 @ v                                       # (2, 6) [w; v]
-        rr = np.swapaxes(Rs @ pts, 1, 2)       # (2, 5, 3); pts (2,)3x5
-        S = skew_stack(rr.reshape(10, 3)).reshape(2, 5, 3, 3)
-        Jw = J6[:, None, 0:3]                             # (2, 1, 3, nv)
-        Jr = J6[:, None, 3:6] - S @ Jw                    # (2, 5, 3, nv)
-        w = V6[:, 0:3]
-        Wx = skew_stack(w).reshape(2, 3, 3)
-        WW = Wx @ Wx
-        br = (a6[:, None, 3:6] - (S @ a6[:, None, 0:3, None])[..., 0]
-              + rr @ np.swapaxes(WW, 1, 2))               # (2, 5, 3)
-        Jc = Jr[:, 0:4].reshape(24, nv)
-        Jcd = br[:, 0:4].reshape(24)
-        pc = (rr[:, 0:4] + ps[:, None, :]).reshape(8, 3)
-        # Sole-frame origin (offset rf): Jacobian, bias, pose, velocity
-        # [w; v_o + w x rf], as rows of (2, ...) arrays.
-        rf = rr[:, 4]
-        Jf = np.empty((2, 6, nv))
-        Jf[:, 0:3] = J6[:, 0:3]
-        Jf[:, 3:6] = Jr[:, 4]
-        Jdf = np.empty((2, 6))
-        Jdf[:, 0:3] = a6[:, 0:3]
-        Jdf[:, 3:6] = br[:, 4]
-        Vf = np.empty((2, 6))
-        Vf[:, 0:3] = w
-        Vf[:, 3:6] = V6[:, 3:6] + (Wx @ rf[:, :, None])[:, :, 0]
-        pf = ps + rf
-        J_foot, Jd_foot, V_foot = [Jf[0], Jf[1]], [Jdf[0], Jdf[1]], \
-            [Vf[0], Vf[1]]
-        X_foot = [(Rs[0], pf[0]), (Rs[1], pf[1])]
+            fb, pk = self.sole_body[k], pts[k]
+            # Rows [x y z] per point.
+            Jc[12 * k:12 * k + 12] = p.CalcJacobianTranslationalVelocity(
+                ctx, kV, fb, pk, W, W)
+            Jcd[k] = p.CalcBiasTranslationalAcceleration(ctx, kV, fb, pk, W,
+                                                         W).T
+            pc[k] = p.CalcPointsPositions(ctx, fb, pk, W).T
         return DynamicsTerms(
-            M=M, C=C, A=A, Adot_v=Adot_v, h=A @ v, com=com, com_dot=com_dot,
-            Jc=Jc, Jcdot_v=Jcd, p_corners=pc, J_foot=J_foot,
-            Jdot_v_foot=Jd_foot, X_foot=X_foot, V_foot=V_foot,
-            R_pelvis=X_WP.rotation().matrix(), q=x[self.qi], v=v,
-            qj=v[self.vi])
+            M=M, C=C, A=A, Adot_v=Adot_v, h=h, com=com,
+            com_dot=h[3:6] / self.mass, Jc=Jc, Jcdot_v=Jcd.reshape(24),
+            p_corners=pc.reshape(8, 3), R_pelvis=X_WP[:, 0:3],
+            q=x[self.qi], v=v, qj=v[self.vi], source=(self, x))
+
+    def foot_terms(self, x: np.ndarray):
+        """(J_foot, Jdot_v_foot, X_foot, V_foot) of both sole frames at
+        ``x`` (see :class:`DynamicsTerms`); per sole one spatial
+        Jacobian, one bias acceleration and one pose."""
+        p, ctx = self.plant, self.context
+        kV, W, zero3 = self._kV, self._W, self._zero3
+        if not np.array_equal(p.GetPositionsAndVelocities(ctx), x):
+            p.SetPositionsAndVelocities(ctx, x)
+        J, Jd, X_foot = [], [], []
+        for sf in self.sole_frame:
+            J.append(p.CalcJacobianSpatialVelocity(ctx, kV, sf, zero3, W, W))
+            Jd.append(p.CalcBiasSpatialAcceleration(
+                ctx, kV, sf, zero3, W, W).get_coeffs())
+            X_WF = sf.CalcPoseInWorld(ctx).GetAsMatrix34()
+            X_foot.append((X_WF[:, 0:3], X_WF[:, 3]))
+        v = x[self.nq:]
+        return J, Jd, X_foot, [J[0] @ v, J[1] @ v]
 
 
 # ---------------------------------------------------------------------------
@@ -1335,6 +1370,8 @@ class WbcCore:
         self._zero3 = np.zeros(3)
         self._contact_sel = {}
         self._heel_layouts = {}
+        # The foot (0 left, 1 right) of each of the 8 corners.
+        self._corner_foot = np.repeat(np.arange(2), 4)
 
     def heel_layout(self, refs):
         """(offsets for ``cm.terms`` or None, (8,) bool mask of the points
@@ -1375,21 +1412,25 @@ class WbcCore:
                 off if off.any() else None)
 
     def _contact_rows(self, active_corners):
-        """Row indices (into the 24 corner rows) and weights of the active
-        corners; cached per contact pattern (8 bools)."""
-        key = tuple(bool(a) for a in active_corners)
+        """(row indices into the 24 corner rows, their weights, (left,
+        right) foot has an active corner) of the active corners (8 bools);
+        cached per contact pattern."""
+        act = np.asarray(active_corners, bool)
+        key = act.tobytes()
         sel = self._contact_sel.get(key)
         if sel is None:
-            idx = np.flatnonzero(np.repeat(np.asarray(key, bool), 3))
+            idx = np.flatnonzero(np.repeat(act, 3))
+            feet = (bool(act[0:4].any()), bool(act[4:8].any()))
             if idx.size == 0:
-                sel = (None, None)
+                sel = (None, None, feet)
             elif idx.size == idx[-1] - idx[0] + 1:
                 # Contiguous: a slice, so the rows are views.
                 sel = (slice(int(idx[0]), int(idx[-1]) + 1),
-                       np.full(idx.size, self.cfg.weights.contact_points))
+                       np.full(idx.size, self.cfg.weights.contact_points),
+                       feet)
             else:
                 sel = (idx, np.full(idx.size,
-                                    self.cfg.weights.contact_points))
+                                    self.cfg.weights.contact_points), feet)
             self._contact_sel[key] = sel
         return sel
 
@@ -1398,10 +1439,11 @@ class WbcCore:
         ``refs.contact_upper`` (fractions per corner) if given, else the
         foot's ``refs.support`` weight for its four corners."""
         cu = getattr(refs, "contact_upper", None)
-        frac = (np.repeat(np.asarray(refs.support, float), 4) if cu is None
-                else np.asarray(cu, float))
-        upper = np.minimum(np.maximum(frac, 0.0), 1.0) * self.rho_max
-        upper[~(frac > 0.0)] = 0.0
+        frac = (np.asarray(refs.support, float)[self._corner_foot]
+                if cu is None else np.asarray(cu, float))
+        # min(max(frac, 0), 1) rho_max, and 0 where not frac > 0 (NaN).
+        upper = np.where(frac > 0.0, np.minimum(frac, 1.0), 0.0) * \
+            self.rho_max
         off = self.heel_layout(refs)[1]
         if off is not None:
             upper[off] = 0.0
@@ -1447,9 +1489,7 @@ class WbcCore:
         rows.append((self._J_pelvis, wd, self._w_pelvis))
         # Feet: contact corners (active) or swing-foot task.
         upper = self.contact_upper(refs)
-        act = upper > 0.0
-        active = (bool(act[0:4].any()), bool(act[4:8].any()))
-        sel, w_c = self._contact_rows(act)
+        sel, w_c, active = self._contact_rows(upper > 0.0)
         if sel is not None:
             # Contact-point accelerations = 0 (Table 3.1: K = B = 0):
             # r = 0 - Jdot v (contact_task_rows).
