@@ -494,3 +494,164 @@ def test_quadprog_runs_stand_single_without_failures():
     assert m["qp_ticks"] >= 450
     assert m["qp_failures"] == 0
     assert not m["fell"]
+
+
+def _pattern_cases(cm):
+    """(config, state, references) covering the quadprog layouts: double
+    support at moving bench states, a lifted foot (16 rho pinned), an
+    unloading foot, a heel off its line, and torque limits of zero (every
+    torque row pinned: equality columns from L)."""
+    import dataclasses
+
+    from thor_drake.control import tasks
+    from thor_drake.control.commands import bench_states
+
+    q_nom = model.nominal_joint_positions()
+    feet, R = initial_foot_poses(cm, q_nom)
+    stand = StandBehavior(config=StandConfig(), foot_poses=feet,
+                          pelvis_R=R, q_reference=q_nom)
+    single = StandBehavior(config=StandConfig(mode="single"),
+                           foot_poses=feet, pelvis_R=R, q_reference=q_nom)
+    states = bench_states(cm, 40, seed=3)
+    cfg = mut.WbcConfig(solver="quadprog")
+    out = [(cfg, states[k], stand.references(0.0)) for k in (0, 13, 27)]
+    out += [(cfg, states[5], single.references(3.0)),
+            (cfg, states[9], single.references(2.0)),
+            (cfg, states[17], dataclasses.replace(
+                stand.references(0.0),
+                heel_contacts=(tasks.HEEL_OFF, tasks.HEEL_ON))),
+            (mut.WbcConfig(solver="quadprog", torque_limit_scale=0.0),
+             states[21], stand.references(0.0))]
+    return out
+
+
+def test_cached_quadprog_arrays_are_the_programs_qp(cm):
+    """The arrays quadprog gets from the coefficient buffers (cached
+    layout, factorized G) are the program's own QP: C, b and meq equal
+    DenseQuadprog's layout of the matrices read back from the program
+    exactly, a = -g, and R^-T H R^-1 = I for the program's H, on every
+    layout (pinned rho, pinned torque rows); the solution equals
+    DenseQuadprog's on the read-back matrices to 1e-9."""
+    for cfg, x, refs in _pattern_cases(cm):
+        core = mut.WbcCore(cfg, cm)
+        r = core.tick(x, refs, np.zeros(18), np.zeros(30))
+        Rinv, a, C, b, meq = core.qp.dense.arrays()
+        m = core.qp.dense_matrices()
+        ref = mut.DenseQuadprog()
+        ok, z, _ = ref.solve(*m)
+        assert ok and r.solution is not None
+        np.testing.assert_array_equal(C, ref._Ct)
+        np.testing.assert_array_equal(b, ref._b)
+        assert meq == ref._meq
+        np.testing.assert_array_equal(a, -m[1])
+        H = m[0]
+        np.testing.assert_array_equal(H, core.qp._Q)
+        np.testing.assert_allclose(Rinv.T @ H @ Rinv, np.eye(len(a)),
+                                   atol=1e-9)
+        zz = np.concatenate([r.solution.qdd, r.solution.rho])
+        assert np.max(np.abs(zz - z)) <= 1e-9 * max(1.0, np.abs(z).max())
+    # The last case pinned every torque row: the layout has them among
+    # the equalities (6 + 30 torque rows; no rho pinned).
+    assert meq == 6 + cv.NUM_CONTROLLED
+
+
+def test_program_read_after_a_quadprog_tick_is_that_ticks_qp(cm):
+    """quadprog does not push every tick into the program; whoever reads
+    it afterwards still gets the last tick's QP: after ticks at states A
+    then B, the program's matrices equal those of a fresh controller that
+    ticked B only, and differ from A's."""
+    from thor_drake.control.commands import bench_states
+
+    xa, xb = bench_states(cm, 60, seed=1)[0::59]
+    refs = _stand_refs(cm, xa)
+
+    def matrices(states):
+        core = mut.WbcCore(mut.WbcConfig(solver="quadprog"), cm)
+        for x in states:
+            core.tick(x, refs, np.zeros(18), np.zeros(30))
+        return core.qp.dense_matrices()
+
+    ab, b, a = matrices([xa, xb]), matrices([xb]), matrices([xa])
+    for u, v, w in zip(ab, b, a):
+        np.testing.assert_array_equal(u, v)
+    assert not np.array_equal(ab[4], a[4])
+
+
+def test_other_solvers_solve_the_updated_program(cm):
+    """With OSQP the coefficients reach the program on every update (the
+    solve reads the program, not the buffers): after an update its
+    bindings equal the buffers without being read through the program's
+    accessors."""
+    core = mut.WbcCore(mut.WbcConfig(solver="osqp"), cm)
+    x = cm.default_state()
+    x[cm.nq:] = 0.05
+    core.tick(x, _stand_refs(cm, x), np.zeros(18), np.zeros(30))
+    qp = core.qp
+    np.testing.assert_array_equal(qp._cost.evaluator().Q(), qp._Q)
+    np.testing.assert_array_equal(qp._lin.evaluator().GetDenseA(), qp._L)
+    np.testing.assert_array_equal(qp._eq.evaluator().lower_bound(),
+                                  qp._beq)
+    np.testing.assert_array_equal(qp._box.evaluator().upper_bound(),
+                                  qp._ub)
+
+
+def test_dynamics_terms_match_the_plant(cm):
+    """C = C(q, v) v - tau_g with tau_g from M[3:6]^T g equals the plant's
+    bias term minus CalcGravityGeneralizedForces, and com_dot the plant's
+    CoM velocity (1e-9), at random states."""
+    rng = np.random.default_rng(11)
+    p = cm.plant
+    ctx = p.CreateDefaultContext()
+    for _ in range(5):
+        x = random_state(cm, rng)
+        t = cm.terms(x)
+        p.SetPositionsAndVelocities(ctx, x)
+        C = p.CalcBiasTerm(ctx) - p.CalcGravityGeneralizedForces(ctx)
+        assert np.linalg.norm(t.C - C) <= 1e-9 * np.linalg.norm(C)
+        np.testing.assert_allclose(
+            t.com_dot,
+            p.CalcCenterOfMassTranslationalVelocityInWorld(ctx), atol=1e-9)
+
+
+def test_sole_frame_terms_are_those_of_their_own_state(cm):
+    """The sole-frame terms, computed on first use, belong to the state of
+    their terms even when the model was moved to another state since:
+    they equal the plant's sole-frame Jacobian, bias, pose and velocity at
+    that state (and not at the other)."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    rng = np.random.default_rng(12)
+    xa, xb = random_state(cm, rng), random_state(cm, rng)
+    ta = cm.terms(xa)
+    cm.terms(xb)
+    p = cm.plant
+    ctx = p.CreateDefaultContext()
+    p.SetPositionsAndVelocities(ctx, xa)
+    kV, W = JacobianWrtVariable.kV, p.world_frame()
+    for k, sf in enumerate(cm.sole_frame):
+        J = p.CalcJacobianSpatialVelocity(ctx, kV, sf, np.zeros(3), W, W)
+        np.testing.assert_allclose(ta.J_foot[k], J, atol=1e-12)
+        a = p.CalcBiasSpatialAcceleration(ctx, kV, sf, np.zeros(3), W, W)
+        np.testing.assert_allclose(ta.Jdot_v_foot[k], a.get_coeffs(),
+                                   atol=1e-9)
+        X = sf.CalcPoseInWorld(ctx)
+        np.testing.assert_allclose(ta.X_foot[k][0], X.rotation().matrix(),
+                                   atol=1e-12)
+        np.testing.assert_allclose(ta.X_foot[k][1], X.translation(),
+                                   atol=1e-12)
+        np.testing.assert_allclose(ta.V_foot[k], J @ xa[cm.nq:],
+                                   atol=1e-12)
+    tb = cm.terms(xb)
+    assert not np.allclose(tb.J_foot[0], ta.J_foot[0])
+
+
+def test_contact_corners_are_copied_and_read_only():
+    """Assigning ``corners`` takes a copy that cannot be changed in place
+    (an in-place change would not reach the per-foot point arrays)."""
+    cm = mut.ControllerModel()
+    c = np.array(mut.SOLE_CORNERS, float)
+    cm.corners = c
+    c[0, 0] = 1.0
+    assert cm.corners[0, 0] != 1.0
+    with pytest.raises(ValueError):
+        cm.corners[0, 0] = 1.0

@@ -17,8 +17,13 @@ bench wbc
     algorithm of Sec. 3.4.5 -- and the ratio is reported; OSQP and
     Clarabel also report their median iteration count.  A second reference
     is ``quadprog.solve_qp`` alone on the prebuilt arrays of the same QPs
-    (``raw_quadprog_ms_*``, ``tick_ratio_to_raw_quadprog``): the floor of
-    a tick that solves with quadprog.  Dissertation:
+    (``raw_quadprog_ms_*``, ``tick_ratio_to_raw_quadprog``), and with the
+    quadprog solver also the controller's own call alone
+    (``raw_quadprog_factorized_ms_median``: G factorized, on its cached
+    layout): the floor of a tick that solves with quadprog.
+    ``solution_max_abs_diff`` is the largest difference between the
+    tick's solution [qdd; rho] and the reference's (the QP read back from
+    the program, laid out and solved by ``DenseQuadprog``).  Dissertation:
     800 Hz (1.25 ms) on a quad-core i7; goal 2 kHz (0.5 ms).
     ``faster_than_800hz`` asks the p99 tick, not the median, to beat
     1.25 ms.
@@ -280,7 +285,7 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
     t_dyn, t_upd, t_solve, t_tick, t_qp, diffs, fails = ([], [], [], [],
                                                          [], [], 0)
     iters = []
-    t_raw = []
+    t_raw, t_raw_f, x_diffs = [], [], []
     for k, x in enumerate(states):
         refs = beh.references(0.0)
         refs.dcm = refs.dcm + 0.01 * np.array(
@@ -321,12 +326,24 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
         except ValueError:
             pass
         t_raw.append(time.perf_counter() - t6)
+        if solver == "quadprog":
+            # The controller's own call: factorized G on its cached
+            # layout (CachedQuadprog.arrays), alone.
+            f = [np.array(v, copy=True) if isinstance(v, np.ndarray) else v
+                 for v in core.qp.dense.arrays()]
+            t7 = time.perf_counter()
+            try:
+                quadprog.solve_qp(*f, factorized=True)
+            except ValueError:
+                pass
+            t_raw_f.append(time.perf_counter() - t7)
         if ok and sol.success:
             H, g = m[0], m[1]
             zz = np.concatenate([sol.qdd, sol.rho])
             fo = 0.5 * z @ H @ z + g @ z
             fs = 0.5 * zz @ H @ zz + g @ zz
             diffs.append(abs(fs - fo) / max(abs(fo), 1e-12))
+            x_diffs.append(float(np.max(np.abs(zz - z))))
         tau = sol.tau if sol.success else tau
 
     def ms(a, p):
@@ -341,6 +358,7 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
         "quadprog_solve_ms_p99": ms(t_qp, 99),
         "failures": fails,
         "objective_rel_diff_max": float(max(diffs)) if diffs else None,
+        "solution_max_abs_diff": float(max(x_diffs)) if x_diffs else None,
         "solver_iterations_median": float(np.median(iters)) if iters
         else None,
     }
@@ -348,6 +366,8 @@ def run_bench_wbc(*, solver="quadprog", ticks=300, seed=0) -> dict:
         res["quadprog_solve_ms_median"]
     res["raw_quadprog_ms_median"] = ms(t_raw, 50)
     res["raw_quadprog_ms_p99"] = ms(t_raw, 99)
+    res["raw_quadprog_factorized_ms_median"] = (ms(t_raw_f, 50) if t_raw_f
+                                                else None)
     res["tick_ratio_to_raw_quadprog"] = res["tick_ms_median"] / \
         res["raw_quadprog_ms_median"]
     res["solve_ratio_to_raw_quadprog"] = res["solve_ms_median"] / \

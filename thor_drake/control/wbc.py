@@ -888,8 +888,11 @@ class WbcProblem:
         r = np.concatenate([t[1] for t in task_rows])
         w = np.concatenate([t[2] for t in task_rows])
         JW = J.T * w
-        # Q = Q0 + 2 J^T W J (Q0 diagonal; its rho block is constant).
-        np.multiply(JW @ J, 2.0, out=self._Qv)
+        # Q = Q0 + 2 J^T W J (Q0 diagonal; its rho block is constant),
+        # written as P + P^T: exactly symmetric, so it is bit for bit what
+        # the cost binding stores (Drake keeps (Q + Q^T) / 2).
+        P = JW @ J
+        np.add(P, P.T, out=self._Qv)
         self._Qv_diag += self._q0_diag
         np.multiply(JW @ r, -2.0, out=self._b_v)
         # (eq. 3.13): A qdd - G rho = w_g - Adot v.
@@ -1496,7 +1499,11 @@ class WbcCore:
             rows.append((terms.Jc[sel], -terms.Jcdot_v[sel], w_c))
         kpl, kdl, kil, kpa, kda, kia = self._swing_gains
         hold = getattr(refs, "foot_hold", None)
-        for k in range(2):
+        feet = range(2)
+        if active[0] and active[1] and hold is None:
+            I[6:18] = 0.0         # double support, no foot held: no task
+            feet = ()
+        for k in feet:
             s = slice(6 + 6 * k, 12 + 6 * k)
             if active[k]:
                 I[s] = 0.0
