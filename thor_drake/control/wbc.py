@@ -19,7 +19,9 @@ tau = [M qdd + C - sum_c J_c^T beta_c rho_c]_actuated (no torque
 variables).  The program is built once as a Drake MathematicalProgram
 and its coefficients are updated in place every tick (UpdateCoefficients /
 set_bounds); the solver is a config choice (OSQP, Clarabel, or the dense
-proxsuite / quadprog solvers fed from the program's own matrices).
+proxsuite solver fed from the program's own matrices, or quadprog fed
+from the same coefficients through a cached layout of the program's
+constraints; see :class:`WbcProblem`).
 
 Centroidal momentum (Drake order h = [k; l] about the CoM, world axes):
 A = X M[0:6, :] with X = [[I, -[r]x], [0, I]], r = p_com - p_pelvis
@@ -361,16 +363,6 @@ def friction_basis(mu: float) -> np.ndarray:
                                  np.array([0, 1.0, 0]),
                                  np.array([0, -1.0, 0]))]
     return np.array(cols).T / math.sqrt(1.0 + mu * mu)
-
-
-def skew_stack(r) -> np.ndarray:
-    """(3n, 3): the skew matrices [r_i]x of the rows of r (n, 3), stacked."""
-    n = r.shape[0]
-    S = np.zeros((n, 3, 3))
-    S[:, 0, 1], S[:, 0, 2] = -r[:, 2], r[:, 1]
-    S[:, 1, 0], S[:, 1, 2] = r[:, 2], -r[:, 0]
-    S[:, 2, 0], S[:, 2, 1] = -r[:, 1], r[:, 0]
-    return S.reshape(3 * n, 3)
 
 
 def _clip(x, limit):
@@ -827,6 +819,7 @@ class WbcProblem:
         self._neg_Beta = -self.Beta
         self._JcT_beta = np.empty((nv, NUM_CONTACTS * BASIS))
         self._lim = cm.effort * self.cfg.torque_limit_scale
+        self._neg_lim = -self._lim
         T = self.cfg.joint_range_horizon_s
         self._range_T = T
         self._range_k = 2.0 / T ** 2
@@ -863,15 +856,6 @@ class WbcProblem:
         r = terms.p_corners - terms.com                  # (8, 3)
         top = (r @ self._E_beta).reshape(NUM_CONTACTS, 3, BASIS)
         return top.transpose(1, 0, 2).reshape(3, -1)
-
-    def torque_map(self, terms: DynamicsTerms):
-        """(T_q, T_rho, t0): tau = T_q qdd + T_rho rho + t0 (eq. 3.18)."""
-        vi = self.cm.vi
-        # (J_c^T Beta)[vi] with Beta = blockdiag(beta): per contact
-        # beta^T J_c,rows (4 x 30), without the zero blocks.
-        Jv = terms.Jc[:, vi].reshape(NUM_CONTACTS, 3, len(vi))
-        JcT_beta = (self.beta.T @ Jv).reshape(NUM_CONTACTS * BASIS, -1).T
-        return terms.M[vi, :], -JcT_beta, terms.C[vi]
 
     def update(self, terms: DynamicsTerms, task_rows, contact_upper):
         """Writes every coefficient for this tick (no new program).
@@ -913,7 +897,7 @@ class WbcProblem:
         t0 = self._t0
         t0[:] = terms.C[vi]
         lo, hi = self._lo, self._hi
-        np.subtract(-self._lim, t0, out=lo[:n])
+        np.subtract(self._neg_lim, t0, out=lo[:n])
         np.subtract(self._lim, t0, out=hi[:n])
         if self.pairs:
             # Row pair i = J_l^-T (2x2, explicit inverse) times the pair's
