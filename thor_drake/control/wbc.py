@@ -544,7 +544,7 @@ class ControllerModel:
         # tau_g = sum_i J_i^T m_i g = (m J_com)^T g = M[3:6]^T g: the base
         # linear rows of M are m J_com (world-axis base velocity, checked
         # against CalcGravityGeneralizedForces in __init__).
-        C = Cv - self._g_W @ M[3:6]
+        C = Cv - np.dot(self._g_W, M[3:6])
         com = p.CalcCenterOfMassPositionInWorld(ctx)
         X_WP = self.pelvis.EvalPoseInWorld(ctx).GetAsMatrix34()
         r = com - X_WP[:, 3]
@@ -553,9 +553,10 @@ class ControllerModel:
         X[0, 4], X[0, 5] = r[2], -r[1]
         X[1, 3], X[1, 5] = -r[2], r[0]
         X[2, 3], X[2, 4] = r[1], -r[0]
-        A = X @ M[0:6, :]
-        Adot_v = X @ Cv[0:6]
-        h = A @ v
+        # np.dot, not @: the same BLAS call, less overhead on small arrays.
+        A = np.dot(X, M[0:6, :])
+        Adot_v = np.dot(X, Cv[0:6])
+        h = np.dot(A, v)
         pts = self._pts if offsets is None else (offsets[0][:, 0:4],
                                                  offsets[1][:, 0:4])
         Jc = np.empty((2 * 3 * 4, self.nv))
@@ -875,15 +876,15 @@ class WbcProblem:
         # Q = Q0 + 2 J^T W J (Q0 diagonal; its rho block is constant),
         # written as P + P^T: exactly symmetric, so it is bit for bit what
         # the cost binding stores (Drake keeps (Q + Q^T) / 2).
-        P = JW @ J
+        P = np.dot(JW, J)
         np.add(P, P.T, out=self._Qv)
         self._Qv_diag += self._q0_diag
-        np.multiply(JW @ r, -2.0, out=self._b_v)
+        np.multiply(np.dot(JW, r), -2.0, out=self._b_v)
         # (eq. 3.13): A qdd - G rho = w_g - Adot v.
         Aeq = self._Aeq
         Aeq[:, :nv] = terms.A
         rc = terms.p_corners - terms.com                 # (8, 3)
-        np.negative((rc @ self._E_beta).reshape(
+        np.negative(np.dot(rc, self._E_beta).reshape(
             NUM_CONTACTS, 3, BASIS).transpose(1, 0, 2), out=self._Aeq_top)
         np.subtract(self._w_g, terms.Adot_v, out=self._beq)
         # (eq. 3.15) via (eq. 3.18): tau = [M qdd + C - J_c^T Beta rho]_vi,
@@ -892,7 +893,7 @@ class WbcProblem:
         n = cv.NUM_CONTROLLED
         L = self._L
         L[:n, :nv] = terms.M[vi]
-        np.matmul(terms.Jc.T, self._neg_Beta, out=self._JcT_beta)
+        np.dot(terms.Jc.T, self._neg_Beta, out=self._JcT_beta)
         L[:n, nv:] = self._JcT_beta[vi]
         t0 = self._t0
         t0[:] = terms.C[vi]
@@ -905,8 +906,8 @@ class WbcProblem:
             K = self._K
             K.reshape(-1)[self._K_flat] = self._pair_inverse_transposes(
                 terms.q)
-            np.matmul(K, L[:n], out=L[n:])
-            f0 = K @ t0
+            np.dot(K, L[:n], out=L[n:])
+            f0 = np.dot(K, t0)
             fmax = cfg.actuator_force_limit_n
             np.subtract(-fmax, f0, out=lo[n:])
             np.subtract(fmax, f0, out=hi[n:])
@@ -979,8 +980,8 @@ class WbcProblem:
         self.last_x = x
         rho = x[nv:]
         # (eq. 3.18): the torque rows of L are [T_q, T_rho].
-        tau = self._L[:cv.NUM_CONTROLLED] @ x + self._t0
-        f = (self.Beta @ rho).reshape(NUM_CONTACTS, 3)          # (eq. 3.11)
+        tau = np.dot(self._L[:cv.NUM_CONTROLLED], x) + self._t0
+        f = np.dot(self.Beta, rho).reshape(NUM_CONTACTS, 3)     # (eq. 3.11)
         return WbcSolution(True, x[:nv], rho, f, tau, dt, status)
 
     def _solve_proxsuite(self):
