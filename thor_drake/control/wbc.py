@@ -1358,8 +1358,6 @@ class WbcCore:
         self._zero3 = np.zeros(3)
         self._contact_sel = {}
         self._heel_layouts = {}
-        # The foot (0 left, 1 right) of each of the 8 corners.
-        self._corner_foot = np.repeat(np.arange(2), 4)
 
     def heel_layout(self, refs):
         """(offsets for ``cm.terms`` or None, (8,) bool mask of the points
@@ -1427,11 +1425,16 @@ class WbcCore:
         ``refs.contact_upper`` (fractions per corner) if given, else the
         foot's ``refs.support`` weight for its four corners."""
         cu = getattr(refs, "contact_upper", None)
-        frac = (np.asarray(refs.support, float)[self._corner_foot]
-                if cu is None else np.asarray(cu, float))
         # min(max(frac, 0), 1) rho_max, and 0 where not frac > 0 (NaN).
-        upper = np.where(frac > 0.0, np.minimum(frac, 1.0), 0.0) * \
-            self.rho_max
+        if cu is None:
+            # Per foot, on floats.
+            u = [min(f, 1.0) * self.rho_max if f > 0.0 else 0.0
+                 for f in np.asarray(refs.support, float).tolist()]
+            upper = np.array([u[0]] * 4 + [u[1]] * 4)
+        else:
+            frac = np.asarray(cu, float)
+            upper = np.where(frac > 0.0, np.minimum(frac, 1.0), 0.0) * \
+                self.rho_max
         off = self.heel_layout(refs)[1]
         if off is not None:
             upper[off] = 0.0
