@@ -1023,14 +1023,15 @@ class CachedQuadprog:
     same order, the same ``meq``) built once per pattern of pinned
     bounds and kept.
 
-    The pattern can only change through the bounds: which rows of L have
-    finite or equal l, u depends on the torque limits and f_max, which
-    are constants of the config, and which joint bounds are finite on the
-    joint limits; ``lb == ub`` (the rho of an unloaded corner, pinned to
-    0 <= rho <= 0) is the key.  Per tick the general columns are
-    [Aeq; L] rows gathered into the stored matrix (the identity columns
-    of the bounds are written when the layout is built) and the right
-    side is one gather of [beq, lo, hi, lb, ub] times the column signs.
+    The pattern can only change through the box bounds: which rows of L
+    have finite or equal l, u depends on the torque limits and f_max, and
+    which joint bounds are finite on the joint limits, all constants of
+    the config and the model; so ``lb == ub`` (the rho of an unloaded
+    corner, pinned to 0 <= rho <= 0) is the key.  Per tick the general
+    columns are [Aeq; L] rows gathered into the stored matrix (the
+    identity columns of the bounds are written when the layout is built)
+    and the right side is one gather of [beq, lo, hi, lb, ub] times the
+    column signs.
 
     G is handed over factorized (quadprog's ``factorized=True``: its
     argument is R^-1 with G = R'R).  G = blockdiag(Q_qdd, Q_rho): no task
@@ -1052,12 +1053,10 @@ class CachedQuadprog:
         self.p = problem
         nv, nx = problem.nv, problem.nx
         self._layouts = {}
-        self._key = None
         self._meq = None
+        # update() writes only the qdd block of Q; the rho block stays the
+        # regularisation Q0.
         q0 = np.diag(problem._Q0)
-        if np.any(problem._Q[nv:, :] != problem._Q0[nv:, :]):
-            raise ValueError("CachedQuadprog: the rho block of Q must be "
-                             "the constant regularisation")
         self._Rinv = np.zeros((nx, nx))
         self._Rinv[nv:, nv:] = np.diag(1.0 / np.sqrt(q0[nv:]))
         self._Rinv_v = self._Rinv[:nv, :nv]
