@@ -19,7 +19,9 @@ tau = [M qdd + C - sum_c J_c^T beta_c rho_c]_actuated (no torque
 variables).  The program is built once as a Drake MathematicalProgram
 and its coefficients are updated in place every tick (UpdateCoefficients /
 set_bounds); the solver is a config choice (OSQP, Clarabel, or the dense
-proxsuite / quadprog solvers fed from the program's own matrices).
+proxsuite solver fed from the program's own matrices, or quadprog fed
+from the same coefficients through a cached layout of the program's
+constraints; see :class:`WbcProblem`).
 
 Centroidal momentum (Drake order h = [k; l] about the CoM, world axes):
 A = X M[0:6, :] with X = [[I, -[r]x], [0, I]], r = p_com - p_pelvis
@@ -377,16 +379,6 @@ def friction_basis(mu: float) -> np.ndarray:
     return np.array(cols).T / math.sqrt(1.0 + mu * mu)
 
 
-def skew_stack(r) -> np.ndarray:
-    """(3n, 3): the skew matrices [r_i]x of the rows of r (n, 3), stacked."""
-    n = r.shape[0]
-    S = np.zeros((n, 3, 3))
-    S[:, 0, 1], S[:, 0, 2] = -r[:, 2], r[:, 1]
-    S[:, 1, 0], S[:, 1, 2] = r[:, 2], -r[:, 0]
-    S[:, 2, 0], S[:, 2, 1] = -r[:, 1], r[:, 0]
-    return S.reshape(3 * n, 3)
-
-
 def _clip(x, limit):
     """np.clip(x, -limit, limit) (same values; cheaper on 3-vectors)."""
     return np.minimum(np.maximum(x, -limit), limit)
@@ -402,7 +394,12 @@ def skew(r) -> np.ndarray:
 # ---------------------------------------------------------------------------
 @dataclass
 class DynamicsTerms:
-    """Everything the QP needs at one state (controller model, world)."""
+    """Everything the QP needs at one state (controller model, world).
+
+    The sole-frame terms ``J_foot``, ``Jdot_v_foot``, ``X_foot`` and
+    ``V_foot`` (only the swing-foot and foot-hold tasks use them) are
+    computed on first use, at this state: a double-support tick does not
+    compute them."""
     M: np.ndarray            # (36, 36)
     C: np.ndarray            # (36,) C(q, v) v - tau_g  (eq. 3.1's C)
     A: np.ndarray            # (6, 36) centroidal momentum matrix [k; l]
@@ -413,14 +410,39 @@ class DynamicsTerms:
     Jc: np.ndarray           # (24, 36) corner Jacobians (left 4, right 4)
     Jcdot_v: np.ndarray      # (24,)
     p_corners: np.ndarray    # (8, 3) corner positions in world
-    J_foot: list             # 2 x (6, 36) sole-frame origin [w; v]
-    Jdot_v_foot: list        # 2 x (6,)
-    X_foot: list             # 2 x (R (3x3), p (3,)) sole_frame pose
-    V_foot: list             # 2 x (6,) [w; v]
     R_pelvis: np.ndarray     # (3, 3)
     q: np.ndarray            # (30,) joint positions, port order
     v: np.ndarray            # (36,) generalized velocity
     qj: np.ndarray           # (30,) joint velocities, port order
+    #: (controller model, state x) the sole-frame terms are computed from.
+    source: tuple = dc.field(default=None, repr=False)
+    _feet: tuple = dc.field(default=None, repr=False)
+
+    def _foot_terms(self):
+        if self._feet is None:
+            model, x = self.source
+            self._feet = model.foot_terms(x)
+        return self._feet
+
+    @property
+    def J_foot(self) -> list:
+        """2 x (6, 36): sole-frame origin Jacobian [w; v]."""
+        return self._foot_terms()[0]
+
+    @property
+    def Jdot_v_foot(self) -> list:
+        """2 x (6,): its bias acceleration."""
+        return self._foot_terms()[1]
+
+    @property
+    def X_foot(self) -> list:
+        """2 x (R (3, 3), p (3,)): sole-frame pose."""
+        return self._foot_terms()[2]
+
+    @property
+    def V_foot(self) -> list:
+        """2 x (6,): sole-frame velocity [w; v]."""
+        return self._foot_terms()[3]
 
 
 class ControllerModel:
@@ -468,28 +490,46 @@ class ControllerModel:
         return self.plant.GetPositionsAndVelocities(ctx).copy()
 
     def _setup_fast_path(self):
-        """Constants of :meth:`terms`: the Jacobian arguments, and the
-        offset points of both soles (4 QP corners + the sole-frame origin,
-        in the sole body frame) stacked as (5, 3) for one batched
-        rigid-offset transfer per tick."""
+        """Constants of :meth:`terms`: the Jacobian arguments."""
         from pydrake.multibody.tree import JacobianWrtVariable
 
         self._kV = JacobianWrtVariable.kV
         self._W = self.plant.world_frame()
         self._zero3 = np.zeros(3)
         self._X = np.eye(6)
-        self._corners_key = None
+        p = self.plant
+        self._g_W = p.gravity_field().gravity_vector()
+        # tau_g = M[3:6]^T g (terms) needs the base's linear velocity in
+        # world axes at the pelvis origin: checked at a rotated, moved
+        # posture with bent joints.
+        ctx = p.CreateDefaultContext()
+        q = p.GetPositions(ctx)
+        q[self.base_q:self.base_q + 4] = [0.9, 0.1, -0.3, 0.3]
+        q[self.base_q:self.base_q + 4] /= np.linalg.norm(
+            q[self.base_q:self.base_q + 4])
+        q[self.base_q + 4:self.base_q + 7] = [0.3, -0.2, 0.9]
+        q[self.qi] = np.clip(0.3 * np.sin(np.arange(len(self.qi)) + 1.0),
+                             self.lower, self.upper)
+        p.SetPositions(ctx, q)
+        tau_g = p.CalcGravityGeneralizedForces(ctx)
+        err = np.abs(tau_g - self._g_W @ p.CalcMassMatrix(ctx)[3:6]).max()
+        if not err <= 1e-9 * max(1.0, np.abs(tau_g).max()):
+            raise ThorInputError("controller model: gravity forces are not "
+                                 "M[3:6]^T g (base velocity layout)")
 
-    def _offsets(self):
-        # ``corners`` is a public attribute (WbcCore and tests set it), so
-        # the stacked offsets are rebuilt whenever it changes.
-        c = self.corners
-        key = (id(c), c.tobytes())
-        if key != self._corners_key:
-            self._pts = np.ascontiguousarray(np.vstack(
-                [np.asarray(c, float).T, SOLE_FRAME_OFFSET]).T)   # (3, 5)
-            self._corners_key = key
-        return self._pts
+    @property
+    def corners(self) -> np.ndarray:
+        """(3, 4) contact points of each sole, in the sole body frame.
+        Assigning copies them (read-only: an in-place change would not
+        reach :meth:`terms`' per-foot point arrays)."""
+        return self._corners
+
+    @corners.setter
+    def corners(self, c):
+        c = np.array(c, float)
+        c.flags.writeable = False
+        self._corners = c
+        self._pts = (c, c)
 
     def foot_offsets(self, points) -> np.ndarray:
         """(2, 3, 5) per-sole offsets for :meth:`terms`: each foot's four
@@ -503,82 +543,70 @@ class ControllerModel:
 
     def terms(self, x: np.ndarray, offsets=None) -> DynamicsTerms:
         """Dynamics terms at ``x`` (one SetPositionsAndVelocities; per sole
-        one spatial Jacobian, one bias acceleration and one pose; the
-        corners and the sole-frame origin are rigid offsets from them).
-        ``offsets``: None (both soles' points are ``corners``) or a
-        :meth:`foot_offsets` array (per-foot contact points)."""
+        the translational Jacobian, bias acceleration and positions of its
+        four contact points, each one plant call; the sole-frame terms on
+        first use, :meth:`foot_terms`).  ``offsets``: None (both soles'
+        points are ``corners``) or a :meth:`foot_offsets` array (per-foot
+        contact points)."""
         p, ctx = self.plant, self.context
-        kV, W, zero3 = self._kV, self._W, self._zero3
+        kV, W = self._kV, self._W
+        x = np.array(x, float)
         p.SetPositionsAndVelocities(ctx, x)
         v = x[self.nq:]
         M = p.CalcMassMatrix(ctx)
         Cv = p.CalcBiasTerm(ctx)
-        C = Cv - p.CalcGravityGeneralizedForces(ctx)
+        # tau_g = sum_i J_i^T m_i g = (m J_com)^T g = M[3:6]^T g: the base
+        # linear rows of M are m J_com (world-axis base velocity, checked
+        # against CalcGravityGeneralizedForces in __init__).
+        C = Cv - np.dot(self._g_W, M[3:6])
         com = p.CalcCenterOfMassPositionInWorld(ctx)
-        com_dot = p.CalcCenterOfMassTranslationalVelocityInWorld(ctx)
-        X_WP = self.pelvis.EvalPoseInWorld(ctx)
-        r = com - X_WP.translation()
+        X_WP = self.pelvis.EvalPoseInWorld(ctx).GetAsMatrix34()
+        r = com - X_WP[:, 3]
         # X = [[I, -[r]x], [0, I]], written in place.
         X = self._X
         X[0, 4], X[0, 5] = r[2], -r[1]
         X[1, 3], X[1, 5] = -r[2], r[0]
         X[2, 3], X[2, 4] = r[1], -r[0]
-        A = X @ M[0:6, :]
-        Adot_v = X @ Cv[0:6]
-        nv = self.nv
-        pts = self._offsets() if offsets is None else offsets
-        # One spatial Jacobian and bias per sole body (at its origin Bo,
-        # world frame); the corners and the sole-frame origin are rigid
-        # offsets r (world axes) from Bo:
-        #   J_r = J_v - [r]x J_w,  bias_r = a_v - [r]x a_w + w x (w x r).
-        J6 = np.empty((2, 6, nv))
-        a6 = np.empty((2, 6))
-        Rs = np.empty((2, 3, 3))
-        ps = np.empty((2, 3))
+        # np.dot, not @: the same BLAS call, less overhead on small arrays.
+        A = np.dot(X, M[0:6, :])
+        Adot_v = np.dot(X, Cv[0:6])
+        h = np.dot(A, v)
+        pts = self._pts if offsets is None else (offsets[0][:, 0:4],
+                                                 offsets[1][:, 0:4])
+        Jc = np.empty((2 * 3 * 4, self.nv))
+        Jcd = np.empty((2, 4, 3))
+        pc = np.empty((2, 4, 3))
         for k in range(2):
-            fb = self.sole_body[k]
-            J6[k] = p.CalcJacobianSpatialVelocity(ctx, kV, fb, zero3, W, W)
-            a = p.CalcBiasSpatialAcceleration(ctx, kV, fb, zero3, W, W)
-            a6[k, 0:3] = a.rotational()
-            a6[k, 3:6] = a.translational()
-            X_WS = fb.CalcPoseInWorld(ctx)
-            Rs[k] = X_WS.rotation().matrix()
-            ps[k] = X_WS.translation()
-        V6 = J6 @ v                                       # (2, 6) [w; v]
-        rr = np.swapaxes(Rs @ pts, 1, 2)       # (2, 5, 3); pts (2,)3x5
-        S = skew_stack(rr.reshape(10, 3)).reshape(2, 5, 3, 3)
-        Jw = J6[:, None, 0:3]                             # (2, 1, 3, nv)
-        Jr = J6[:, None, 3:6] - S @ Jw                    # (2, 5, 3, nv)
-        w = V6[:, 0:3]
-        Wx = skew_stack(w).reshape(2, 3, 3)
-        WW = Wx @ Wx
-        br = (a6[:, None, 3:6] - (S @ a6[:, None, 0:3, None])[..., 0]
-              + rr @ np.swapaxes(WW, 1, 2))               # (2, 5, 3)
-        Jc = Jr[:, 0:4].reshape(24, nv)
-        Jcd = br[:, 0:4].reshape(24)
-        pc = (rr[:, 0:4] + ps[:, None, :]).reshape(8, 3)
-        # Sole-frame origin (offset rf): Jacobian, bias, pose, velocity
-        # [w; v_o + w x rf], as rows of (2, ...) arrays.
-        rf = rr[:, 4]
-        Jf = np.empty((2, 6, nv))
-        Jf[:, 0:3] = J6[:, 0:3]
-        Jf[:, 3:6] = Jr[:, 4]
-        Jdf = np.empty((2, 6))
-        Jdf[:, 0:3] = a6[:, 0:3]
-        Jdf[:, 3:6] = br[:, 4]
-        Vf = np.empty((2, 6))
-        Vf[:, 0:3] = w
-        Vf[:, 3:6] = V6[:, 3:6] + (Wx @ rf[:, :, None])[:, :, 0]
-        pf = ps + rf
-        J_foot, Jd_foot, V_foot = [Jf[0], Jf[1]], [Jdf[0], Jdf[1]], \
-            [Vf[0], Vf[1]]
-        X_foot = [(Rs[0], pf[0]), (Rs[1], pf[1])]
+            fb, pk = self.sole_body[k], pts[k]
+            # Rows [x y z] per point.
+            Jc[12 * k:12 * k + 12] = p.CalcJacobianTranslationalVelocity(
+                ctx, kV, fb, pk, W, W)
+            Jcd[k] = p.CalcBiasTranslationalAcceleration(ctx, kV, fb, pk, W,
+                                                         W).T
+            pc[k] = p.CalcPointsPositions(ctx, fb, pk, W).T
         return DynamicsTerms(
-            M=M, C=C, A=A, Adot_v=Adot_v, h=A @ v, com=com, com_dot=com_dot,
-            Jc=Jc, Jcdot_v=Jcd, p_corners=pc, J_foot=J_foot,
-            Jdot_v_foot=Jd_foot, X_foot=X_foot, V_foot=V_foot,
-            R_pelvis=X_WP.rotation().matrix(), q=x[self.qi], v=v,
-            qj=v[self.vi])
+            M=M, C=C, A=A, Adot_v=Adot_v, h=h, com=com,
+            com_dot=h[3:6] / self.mass, Jc=Jc, Jcdot_v=Jcd.reshape(24),
+            p_corners=pc.reshape(8, 3), R_pelvis=X_WP[:, 0:3],
+            q=x[self.qi], v=v, qj=v[self.vi], source=(self, x))
+
+    def foot_terms(self, x: np.ndarray):
+        """(J_foot, Jdot_v_foot, X_foot, V_foot) of both sole frames at
+        ``x`` (see :class:`DynamicsTerms`); per sole one spatial
+        Jacobian, one bias acceleration and one pose."""
+        p, ctx = self.plant, self.context
+        kV, W, zero3 = self._kV, self._W, self._zero3
+        if not np.array_equal(p.GetPositionsAndVelocities(ctx), x):
+            p.SetPositionsAndVelocities(ctx, x)
+        J, Jd, X_foot = [], [], []
+        for sf in self.sole_frame:
+            J.append(p.CalcJacobianSpatialVelocity(ctx, kV, sf, zero3, W, W))
+            Jd.append(p.CalcBiasSpatialAcceleration(
+                ctx, kV, sf, zero3, W, W).get_coeffs())
+            X_WF = sf.CalcPoseInWorld(ctx).GetAsMatrix34()
+            X_foot.append((X_WF[:, 0:3], X_WF[:, 3]))
+        v = x[self.nq:]
+        return J, Jd, X_foot, [J[0] @ v, J[1] @ v]
 
 
 # ---------------------------------------------------------------------------
@@ -602,6 +630,22 @@ class WbcProblem:
     Usage: ``update(terms, task_rows, contact_upper)`` then ``solve()``.
     ``task_rows`` is a list of (J (k x 36), r (k,), w (k,)) with
     r = b - Jdot v (eq. 3.17): the cost is sum w (r - J qdd)^2.
+
+    The MathematicalProgram ``prog`` is the formulation: one quadratic
+    cost, one linear equality (eq. 3.13), one linear constraint (eq. 3.15
+    and the actuator forces) and one bounding box (eqs. 3.14, 3.16), each
+    bound to all of x in order.  ``update`` writes the tick's coefficients
+    into fixed buffers (``_Q``, ``_b``; ``_Aeq``, ``_beq``; ``_L``,
+    ``_lo``, ``_hi``; ``_lb``, ``_ub``), which are exactly the arguments
+    of the bindings' UpdateCoefficients / set_bounds.  OSQP, Clarabel and
+    proxsuite: the buffers go into the program every tick and the program
+    is solved (proxsuite from its read-back matrices).  quadprog: the
+    solve takes the same buffers through a layout cached per pattern of
+    pinned bounds (:class:`CachedQuadprog`), and the program is brought up
+    to date from them when it is read (``prog``, ``cost``, ``eq``,
+    ``lin``, ``box``, ``dense_matrices``), so whoever reads it sees the
+    QP of the last update (tests/test_wbc.py checks that the cached
+    quadprog arrays equal the layout of the program's own matrices).
     """
 
     def __init__(self, cfg: WbcConfig, cm: ControllerModel):
@@ -618,33 +662,30 @@ class WbcProblem:
         # Block-diagonal basis for all 8 points: (24, 32).
         self.Beta = np.kron(np.eye(NUM_CONTACTS), self.beta)
         self._beta_tiled = np.tile(self.beta, NUM_CONTACTS)
-        self.prog = MathematicalProgram()
-        self.x = self.prog.NewContinuousVariables(self.nx, "x")
+        self._prog = MathematicalProgram()
+        self.x = self._prog.NewContinuousVariables(self.nx, "x")
         nx = self.nx
-        self.cost = self.prog.AddQuadraticCost(
+        self._cost = self._prog.AddQuadraticCost(
             np.eye(nx), np.zeros(nx), self.x, is_convex=True)
-        self.eq = self.prog.AddLinearEqualityConstraint(
+        self._eq = self._prog.AddLinearEqualityConstraint(
             np.zeros((6, nx)), np.zeros(6), self.x)
         # Actuator-force rows for the parallel pairs (hip yaw-roll, ankle
         # pitch-roll) from the SEA mechanism geometry.
         self.pairs = self._parallel_pairs()
         self.n_ineq = cv.NUM_CONTROLLED + 2 * len(self.pairs)
-        self.lin = self.prog.AddLinearConstraint(
+        self._lin = self._prog.AddLinearConstraint(
             np.zeros((self.n_ineq, nx)), np.full(self.n_ineq, -np.inf),
             np.full(self.n_ineq, np.inf), self.x)
-        self.box = self.prog.AddBoundingBoxConstraint(
+        self._box = self._prog.AddBoundingBoxConstraint(
             np.full(nx, -np.inf), np.full(nx, np.inf), self.x)
+        self._stale = False
         self.last_x = None
         self.last_result = None
-        self._L = np.zeros((self.n_ineq, nx))
-        self._lo = np.zeros(self.n_ineq)
-        self._hi = np.zeros(self.n_ineq)
         W = cfg.weights
         self._Q0 = np.diag(np.concatenate([
             np.full(nv, 2.0 * W.qdd_regularization),
             np.full(nx - nv, 2.0 * W.rho_regularization)]))
         self._setup_solver()
-        self._setup_buffers()
         self.terms = None
         self.leg_actuation = None
         try:
@@ -653,6 +694,47 @@ class WbcProblem:
             self.leg_actuation = make_leg_actuation()
         except Exception:  # pragma: no cover - module being written
             self.leg_actuation = None
+        self._setup_buffers()
+
+    # -- the program (brought up to date from the buffers when read) --------
+    @property
+    def prog(self):
+        """The MathematicalProgram, holding the last update's QP."""
+        self._sync()
+        return self._prog
+
+    @property
+    def cost(self):
+        self._sync()
+        return self._cost
+
+    @property
+    def eq(self):
+        self._sync()
+        return self._eq
+
+    @property
+    def lin(self):
+        self._sync()
+        return self._lin
+
+    @property
+    def box(self):
+        self._sync()
+        return self._box
+
+    def _sync(self):
+        """Writes the coefficient buffers into the program's bindings (one
+        call per binding) if an update has not reached it yet."""
+        if not self._stale:
+            return
+        self._cost.evaluator().UpdateCoefficients(self._Q, self._b, 0.0,
+                                                  True)
+        self._eq.evaluator().UpdateCoefficients(self._Aeq, self._beq)
+        self._lin.evaluator().UpdateCoefficients(self._L, self._lo,
+                                                 self._hi)
+        self._box.evaluator().set_bounds(self._lb, self._ub)
+        self._stale = False
 
     def _parallel_pairs(self):
         """[(port index a, port index b)] of the parallel pairs."""
@@ -673,6 +755,8 @@ class WbcProblem:
         self.options = SolverOptions()
         self.dense = None
         self._ok_status = str(SolutionResult.kSolutionFound)
+        # quadprog reads the buffers; every other solver the program.
+        self._eager_sync = cfg.solver != "quadprog"
         if cfg.solver == "osqp":
             self.solver = OsqpSolver()
             sid = self.solver.solver_id()
@@ -714,15 +798,34 @@ class WbcProblem:
     def _setup_buffers(self):
         """Coefficient buffers written in place every tick (Drake copies
         them in UpdateCoefficients / set_bounds), the constant parts set
-        once, and the index arrays of the parallel-pair rows."""
+        once, and the index arrays of the parallel-pair rows.  The rows
+        [Aeq; L] share one array and the bounds [beq, lo, hi, lb, ub] one
+        vector, so the quadprog layout gathers each in one call."""
         cm, nv, nx = self.cm, self.nv, self.nx
         n = cv.NUM_CONTROLLED
+        ni = self.n_ineq
         self._Q = self._Q0.copy()
+        self._Qv = self._Q[:nv, :nv]
         self._q0_diag = np.diag(self._Q0)[:nv].copy()
-        self._diag_nv = (np.arange(nv), np.arange(nv))
+        # The diagonal of the qdd block, as a view.
+        self._Qv_diag = self._Q.reshape(-1)[::nx + 1][:nv]
         self._b = np.zeros(nx)
-        self._Aeq = np.zeros((6, nx))
+        self._b_v = self._b[:nv]
+        self._rows = np.zeros((6 + ni, nx))
+        self._Aeq = self._rows[:6]
+        self._L = self._rows[6:]
         self._Aeq[3:6, nv:] = -self._beta_tiled
+        # Aeq[0:3, rho] as (3, 8 contacts, 4 edges), a view.
+        self._Aeq_top = self._Aeq[0:3, nv:].reshape(3, NUM_CONTACTS, BASIS)
+        self._bounds = np.zeros(6 + 2 * ni + 2 * nx)
+        o = np.cumsum([0, 6, ni, ni, nx, nx])
+        self._beq, self._lo, self._hi, self._lb, self._ub = (
+            self._bounds[o[i]:o[i + 1]] for i in range(5))
+        self._lb[:] = -np.inf
+        self._ub[:] = np.inf
+        self._lb[nv:] = 0.0
+        self._ub_rho = self._ub[nv:].reshape(NUM_CONTACTS, BASIS)
+        self._lb_rho = self._lb[nv:].reshape(NUM_CONTACTS, BASIS)
         self._w_g = np.array([0, 0, 0, 0, 0, -cm.mass * GRAVITY])
         # r x beta_j is linear in r: skew(r) @ beta = sum_k r_k E_k beta.
         E = np.zeros((3, 3, 3))
@@ -731,13 +834,32 @@ class WbcProblem:
             e[k] = 1.0
             E[k] = skew(e)
         self._E_beta = (E @ self.beta).reshape(3, 3 * BASIS)
-        self._lb = np.full(nx, -np.inf)
-        self._ub = np.full(nx, np.inf)
-        self._lb[nv:] = 0.0
+        self._neg_Beta = -self.Beta
+        self._JcT_beta = np.empty((nv, NUM_CONTACTS * BASIS))
+        self._lim = cm.effort * self.cfg.torque_limit_scale
+        self._neg_lim = -self._lim
+        T = self.cfg.joint_range_horizon_s
+        self._range_T = T
+        self._range_k = 2.0 / T ** 2
+        self._t0 = np.zeros(n)
         self._pa = np.array([a for a, _ in self.pairs], int)
         self._pb = np.array([b for _, b in self.pairs], int)
         self._rows_a = n + 2 * np.arange(len(self.pairs))
         self._rows_b = self._rows_a + 1
+        # Pair rows = K @ torque rows, K (2 pairs, n) with the entries of
+        # J_l^-T at (row a, a), (a, b), (b, a), (b, b) of each pair.
+        k = len(self.pairs)
+        self._K = np.zeros((2 * k, n))
+        ra, rb = 2 * np.arange(k), 2 * np.arange(k) + 1
+        pa, pb = self._pa, self._pb
+        self._K_flat = np.concatenate([ra * n + pa, ra * n + pb,
+                                       rb * n + pa, rb * n + pb])
+        # Entries of the leg-actuation Jacobian (12 x 12, flat) read per
+        # tick: [j11, j12, j21, j22] of every pair.
+        self._J_flat = np.concatenate([pa * 12 + pa, pa * 12 + pb,
+                                       pb * 12 + pa, pb * 12 + pb])
+        self._pair_ok = self.leg_actuation is not None and bool(
+            np.all(self._pb < 12))
 
     # -- matrices ----------------------------------------------------------
     def contact_wrench_map(self, terms: DynamicsTerms) -> np.ndarray:
@@ -752,15 +874,6 @@ class WbcProblem:
         r = terms.p_corners - terms.com                  # (8, 3)
         top = (r @ self._E_beta).reshape(NUM_CONTACTS, 3, BASIS)
         return top.transpose(1, 0, 2).reshape(3, -1)
-
-    def torque_map(self, terms: DynamicsTerms):
-        """(T_q, T_rho, t0): tau = T_q qdd + T_rho rho + t0 (eq. 3.18)."""
-        vi = self.cm.vi
-        # (J_c^T Beta)[vi] with Beta = blockdiag(beta): per contact
-        # beta^T J_c,rows (4 x 30), without the zero blocks.
-        Jv = terms.Jc[:, vi].reshape(NUM_CONTACTS, 3, len(vi))
-        JcT_beta = (self.beta.T @ Jv).reshape(NUM_CONTACTS * BASIS, -1).T
-        return terms.M[vi, :], -JcT_beta, terms.C[vi]
 
     def update(self, terms: DynamicsTerms, task_rows, contact_upper):
         """Writes every coefficient for this tick (no new program).
@@ -777,62 +890,64 @@ class WbcProblem:
         r = np.concatenate([t[1] for t in task_rows])
         w = np.concatenate([t[2] for t in task_rows])
         JW = J.T * w
-        # Q = Q0 + 2 J^T W J (Q0 diagonal; its rho block is constant).
-        Q = self._Q
-        Qv = Q[:nv, :nv]
-        np.multiply(JW @ J, 2.0, out=Qv)
-        Qv[self._diag_nv] += self._q0_diag
-        b = self._b
-        b[:nv] = -2.0 * (JW @ r)
+        # Q = Q0 + 2 J^T W J (Q0 diagonal; its rho block is constant),
+        # written as P + P^T: exactly symmetric, so it is bit for bit what
+        # the cost binding stores (Drake keeps (Q + Q^T) / 2).
+        P = np.dot(JW, J)
+        np.add(P, P.T, out=self._Qv)
+        self._Qv_diag += self._q0_diag
+        np.multiply(np.dot(JW, r), -2.0, out=self._b_v)
         if cfg.weights.cop_regularization > 0.0:
-            self._cop_regularization(terms, Q)
-        self.cost.evaluator().UpdateCoefficients(Q, b, 0.0, True)
+            self._cop_regularization(terms, self._Q)
         # (eq. 3.13): A qdd - G rho = w_g - Adot v.
         Aeq = self._Aeq
         Aeq[:, :nv] = terms.A
-        Aeq[0:3, nv:] = -self._wrench_top(terms)
-        self.eq.evaluator().UpdateCoefficients(Aeq, self._w_g - terms.Adot_v)
-        # (eq. 3.15) via (eq. 3.18), and |J_l^-T tau| <= f_max.
-        Tq, Tr, t0 = self.torque_map(terms)
-        self._tmap = (Tq, Tr, t0)
-        lim = cm.effort * cfg.torque_limit_scale
+        rc = terms.p_corners - terms.com                 # (8, 3)
+        np.negative(np.dot(rc, self._E_beta).reshape(
+            NUM_CONTACTS, 3, BASIS).transpose(1, 0, 2), out=self._Aeq_top)
+        np.subtract(self._w_g, terms.Adot_v, out=self._beq)
+        # (eq. 3.15) via (eq. 3.18): tau = [M qdd + C - J_c^T Beta rho]_vi,
+        # and |J_l^-T tau| <= f_max.
+        vi = cm.vi
         n = cv.NUM_CONTROLLED
         L = self._L
-        L[:n, :nv] = Tq
-        L[:n, nv:] = Tr
+        L[:n, :nv] = terms.M[vi]
+        np.dot(terms.Jc.T, self._neg_Beta, out=self._JcT_beta)
+        L[:n, nv:] = self._JcT_beta[vi]
+        t0 = self._t0
+        t0[:] = terms.C[vi]
         lo, hi = self._lo, self._hi
-        lo[:n] = -lim - t0
-        hi[:n] = lim - t0
+        np.subtract(self._neg_lim, t0, out=lo[:n])
+        np.subtract(self._lim, t0, out=hi[:n])
         if self.pairs:
             # Row pair i = J_l^-T (2x2, explicit inverse) times the pair's
             # torque rows: [[c11, c12], [c21, c22]] @ [L_a; L_b].
-            c11, c12, c21, c22 = self._pair_inverse_transposes(terms.q)
-            pa, pb = self._pa, self._pb
-            La, Lb = L[pa], L[pb]
-            ra, rb = self._rows_a, self._rows_b
-            L[ra] = c11[:, None] * La + c12[:, None] * Lb
-            L[rb] = c21[:, None] * La + c22[:, None] * Lb
+            K = self._K
+            K.reshape(-1)[self._K_flat] = self._pair_inverse_transposes(
+                terms.q)
+            np.dot(K, L[:n], out=L[n:])
+            f0 = np.dot(K, t0)
             fmax = cfg.actuator_force_limit_n
-            ta, tb = t0[pa], t0[pb]
-            fa = c11 * ta + c12 * tb
-            fb = c21 * ta + c22 * tb
-            lo[ra], hi[ra] = -fmax - fa, fmax - fa
-            lo[rb], hi[rb] = -fmax - fb, fmax - fb
-        self.lin.evaluator().UpdateCoefficients(L, lo, hi)
+            np.subtract(-fmax, f0, out=lo[n:])
+            np.subtract(fmax, f0, out=hi[n:])
         # (eq. 3.14) joint range, (eq. 3.16) rho >= 0.
-        T = cfg.joint_range_horizon_s
-        lb, ub = self._lb, self._ub
-        lb[cm.vi] = (cm.lower - terms.q - T * terms.qj) * 2.0 / T ** 2
-        ub[cm.vi] = (cm.upper - terms.q - T * terms.qj) * 2.0 / T ** 2
-        ub[nv:] = np.repeat(np.asarray(contact_upper, float), BASIS)
+        s = terms.q + self._range_T * terms.qj
+        k = self._range_k
+        self._lb[vi] = (cm.lower - s) * k
+        self._ub[vi] = (cm.upper - s) * k
+        self._ub_rho[:] = np.asarray(contact_upper, float)[:, None]
         if cfg.rho_min_n > 0.0:
-            np.multiply(ub[nv:], cfg.rho_min_n / self.rho_max, out=lb[nv:])
-        self.box.evaluator().set_bounds(lb, ub)
+            np.multiply(self._ub_rho, cfg.rho_min_n / self.rho_max,
+                        out=self._lb_rho)
+        self._stale = True
+        if self._eager_sync:
+            self._sync()
 
     def _cop_regularization(self, terms: DynamicsTerms, Q):
         """Writes the rho block of Q: lambda_rho plus, per foot, 2 w
         A_k^T A_k, with A_k (2 x 16) the x and y moments of the foot's
-        corner forces about the centre of its contact points."""
+        corner forces about the centre of its contact points (exactly
+        symmetric, as the cost binding stores it)."""
         nv = self.nv
         n = 4 * BASIS
         w2 = 2.0 * self.cfg.weights.cop_regularization
@@ -843,22 +958,23 @@ class WbcProblem:
             r = p - p.mean(axis=0)
             top = (r @ self._E_beta).reshape(4, 3, BASIS)
             A = top[:, 0:2, :].transpose(1, 0, 2).reshape(2, n)
-            Qr[n * k:n * k + n, n * k:n * k + n] += w2 * (A.T @ A)
+            P = np.dot(A.T, A)
+            Qr[n * k:n * k + n, n * k:n * k + n] += w2 * 0.5 * (P + P.T)
 
     def _pair_inverse_transposes(self, q_ports):
-        """Entries (c11, c12, c21, c22), each (pairs,), of J_l^-T per
-        parallel pair at the current joint angles (explicit 2x2 inverses
-        of the pair blocks of the leg-actuation Jacobian)."""
-        k = len(self.pairs)
-        if self.leg_actuation is None:
-            z = np.zeros(k)
-            return z, z, z, z
+        """(4 pairs,) entries [c11, c12, c21, c22] (each one per pair) of
+        J_l^-T per parallel pair at the current joint angles (explicit
+        2x2 inverses of the pair blocks of the leg-actuation Jacobian)."""
+        if not self._pair_ok:
+            return np.zeros(4 * len(self.pairs))
         J = self.leg_actuation.jacobian(np.asarray(q_ports[:12], float))
-        pa, pb = self._pa, self._pb
-        j11, j12, j21, j22 = J[pa, pa], J[pa, pb], J[pb, pa], J[pb, pb]
+        j = J.reshape(-1)[self._J_flat].reshape(4, -1)
+        j11, j12, j21, j22 = j
         det = j11 * j22 - j12 * j21
         # inv(J)^T = [[j22, -j21], [-j12, j11]] / det
-        return j22 / det, -j21 / det, -j12 / det, j11 / det
+        return (j[::-1] * self._inv_sign / det).reshape(-1)
+
+    _inv_sign = np.array([[1.0], [-1.0], [-1.0], [1.0]])
 
     # -- dense matrices from the program itself ------------------------------
     def dense_matrices(self):
@@ -877,7 +993,8 @@ class WbcProblem:
         cfg = self.cfg
         t0 = time.perf_counter()
         if cfg.solver in ("osqp", "clarabel"):
-            result = self.solver.Solve(self.prog, self.last_x, self.options)
+            result = self.solver.Solve(self._prog, self.last_x,
+                                       self.options)
             self.last_result = result      # solver details (bench wbc)
             ok = result.is_success()
             # self.x is every decision variable of the program, in order,
@@ -901,11 +1018,11 @@ class WbcProblem:
                                np.full(cv.NUM_CONTROLLED, np.nan), dt,
                                status if not ok else "non-finite output")
         self.last_x = x
-        qdd, rho = x[:nv], x[nv:]
-        Tq, Tr, t0 = self._tmap
-        tau = Tq @ qdd + Tr @ rho + t0                          # (eq. 3.18)
-        f = (self.Beta @ rho).reshape(NUM_CONTACTS, 3)          # (eq. 3.11)
-        return WbcSolution(True, qdd, rho, f, tau, dt, status)
+        rho = x[nv:]
+        # (eq. 3.18): the torque rows of L are [T_q, T_rho].
+        tau = np.dot(self._L[:cv.NUM_CONTROLLED], x) + self._t0
+        f = np.dot(self.Beta, rho).reshape(NUM_CONTACTS, 3)     # (eq. 3.11)
+        return WbcSolution(True, x[:nv], rho, f, tau, dt, status)
 
     def _solve_proxsuite(self):
         from proxsuite import proxqp
@@ -927,8 +1044,159 @@ class WbcProblem:
 
     def _solve_quadprog(self):
         if self.dense is None:
-            self.dense = DenseQuadprog()
-        return self.dense.solve(*self.dense_matrices())
+            self.dense = CachedQuadprog(self)
+        return self.dense.solve()
+
+
+def _layout_masks(l, u, lb, ub):
+    """(el, eb, fl, fu, bl, bu) of the quadprog layout: pinned rows
+    (l == u) and bounds, then the finite one-sided ones."""
+    el, eb = l == u, lb == ub          # pinned rows -> equalities
+    fl, fu = np.isfinite(l) & ~el, np.isfinite(u) & ~el
+    bl, bu = np.isfinite(lb) & ~eb, np.isfinite(ub) & ~eb
+    return el, eb, fl, fu, bl, bu
+
+
+class CachedQuadprog:
+    """quadprog on the coefficient buffers of a :class:`WbcProblem`, with
+    the constraint layout of :class:`DenseQuadprog` (same columns in the
+    same order, the same ``meq``) built once per pattern of pinned
+    bounds and kept.
+
+    The pattern can only change through the box bounds: which rows of L
+    have finite or equal l, u depends on the torque limits and f_max, and
+    which joint bounds are finite on the joint limits, all constants of
+    the config and the model; so ``lb == ub`` (the rho of an unloaded
+    corner, pinned to 0 <= rho <= 0) is the key.  Per tick the general
+    columns are [Aeq; L] rows gathered into the stored matrix (the
+    identity columns of the bounds are written when the layout is built)
+    and the right side is one gather of [beq, lo, hi, lb, ub] times the
+    column signs.
+
+    G is handed over factorized (quadprog's ``factorized=True``: its
+    argument is R^-1 with G = R'R).  G = blockdiag(Q_qdd, Q_rho): no task
+    row involves rho, so Q_rho is the constant 2 lambda_rho I (with the
+    CoP regularization on, two 16 x 16 blocks factored per tick) and
+    R^-1 = blockdiag(inverse Cholesky factor of the 36 x 36 Q_qdd,
+    (2 lambda_rho)^-1/2 I) -- the factorization quadprog would do on the
+    68 x 68 G, done on the block that changes.
+    """
+
+    #: Most layouts kept (one per pinned pattern; a walk has a few).
+    MAX_LAYOUTS = 64
+
+    def __init__(self, problem: WbcProblem):
+        import quadprog
+        from scipy.linalg.lapack import dpotrf, dtrtri
+
+        self._solve_qp = quadprog.solve_qp
+        self._dpotrf, self._dtrtri = dpotrf, dtrtri
+        self.p = problem
+        nv, nx = problem.nv, problem.nx
+        self._layouts = {}
+        self._meq = None
+        # update() writes the qdd block of Q; the rho block stays the
+        # regularisation Q0 unless the CoP regularization is on (then
+        # arrays() factors it every tick).
+        q0 = np.diag(problem._Q0)
+        self._Rinv = np.zeros((nx, nx))
+        self._Rinv[nv:, nv:] = np.diag(1.0 / np.sqrt(q0[nv:]))
+        self._Rinv_v = self._Rinv[:nv, :nv]
+        self._a = np.zeros(nx)
+
+    def _layout(self, key):
+        p = self.p
+        nv, nx, ni = p.nv, p.nx, p.n_ineq
+        el, eb, fl, fu, bl, bu = _layout_masks(p._lo, p._hi, p._lb, p._ub)
+        counts = [6, el.sum(), eb.sum(), fl.sum(), fu.sum(), bl.sum(),
+                  bu.sum()]
+        e = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+        Ct = np.zeros((nx, e[-1]), order="F")
+        I = np.eye(nx)
+        Ct[:, e[2]:e[3]] = I[eb].T
+        Ct[:, e[5]:e[6]] = I[bl].T
+        Ct[:, e[6]:e[7]] = -I[bu].T
+        # Row blocks of [Aeq; L] (row 6 + i is L row i): (columns, rows,
+        # negated), a slice where the rows are consecutive.
+        blocks = []
+        for (c0, c1), rows, neg in (
+                ((e[0], e[1]), np.arange(6), False),
+                ((e[1], e[2]), 6 + np.flatnonzero(el), False),
+                ((e[3], e[4]), 6 + np.flatnonzero(fl), False),
+                ((e[4], e[5]), 6 + np.flatnonzero(fu), True)):
+            if rows.size == 0:
+                continue
+            if rows[-1] - rows[0] + 1 == rows.size:
+                rows = slice(int(rows[0]), int(rows[-1]) + 1)
+            blocks.append((slice(int(c0), int(c1)), rows, neg))
+        # Right side: offsets of beq, lo, hi, lb, ub in p._bounds.
+        o_lo, o_hi = 6, 6 + ni
+        o_lb, o_ub = 6 + 2 * ni, 6 + 2 * ni + nx
+        idx = np.concatenate([
+            np.arange(6), o_lo + np.flatnonzero(el),
+            o_lb + np.flatnonzero(eb), o_lo + np.flatnonzero(fl),
+            o_hi + np.flatnonzero(fu), o_lb + np.flatnonzero(bl),
+            o_ub + np.flatnonzero(bu)]).astype(int)
+        sign = np.ones(idx.size)
+        sign[e[4]:e[5]] = -1.0
+        sign[e[6]:e[7]] = -1.0
+        meq = 6 + int(counts[1]) + int(counts[2])
+        if len(self._layouts) >= self.MAX_LAYOUTS:
+            self._layouts.clear()
+        lay = (Ct, blocks, idx, sign, np.zeros(idx.size), meq)
+        self._layouts[key] = lay
+        return lay
+
+    def arrays(self):
+        """(R^-1, a, C, b, meq) of quadprog's solve_qp(G=R^-1, a, C, b,
+        meq, factorized=True) for the problem's current buffers, or None
+        if Q_qdd is not positive definite."""
+        p = self.p
+        key = (p._lb == p._ub).tobytes()
+        lay = self._layouts.get(key)
+        if lay is None:
+            lay = self._layout(key)
+        Ct, blocks, idx, sign, bv, meq = lay
+        rows = p._rows
+        for cols, r, neg in blocks:
+            if neg:
+                np.negative(rows[r].T, out=Ct[:, cols])
+            else:
+                Ct[:, cols] = rows[r].T
+        np.multiply(p._bounds[idx], sign, out=bv)
+        self._meq = meq
+        U, info = self._dpotrf(p._Qv, lower=0, clean=1)
+        if info != 0:
+            return None
+        Ui, info = self._dtrtri(U, lower=0)
+        if info != 0:
+            return None
+        self._Rinv_v[:] = Ui
+        if p.cfg.weights.cop_regularization > 0.0:
+            # The CoP regularization makes Q_rho two 16 x 16 blocks per
+            # tick (still no qdd-rho coupling): factor each.
+            nv, n = p.nv, 4 * BASIS
+            for k in range(2):
+                s = slice(nv + n * k, nv + n * k + n)
+                U, info = self._dpotrf(p._Q[s, s], lower=0, clean=1)
+                if info != 0:
+                    return None
+                Ui, info = self._dtrtri(U, lower=0)
+                if info != 0:
+                    return None
+                self._Rinv[s, s] = Ui
+        np.negative(p._b, out=self._a)
+        return self._Rinv, self._a, Ct, bv, meq
+
+    def solve(self):
+        m = self.arrays()
+        if m is None:
+            return False, None, "matrix G is not positive definite"
+        try:
+            x = self._solve_qp(*m, factorized=True)[0]
+        except ValueError as e:
+            return False, None, str(e)
+        return True, x, "solved"
 
 
 class DenseQuadprog:
@@ -946,15 +1214,15 @@ class DenseQuadprog:
     first 3 s, although the QP is feasible.  The
     constraint matrix lives in a buffer whose identity (bound) columns
     are rewritten only when the pattern of finite and pinned bounds
-    changes."""
+    changes.  (The controller solves through :class:`CachedQuadprog`,
+    the same layout on its coefficient buffers; this class takes any
+    QP's matrices, e.g. those read back from the program.)"""
 
     def __init__(self):
         self._key = None
 
     def _layout(self, n, Aeq, l, u, lb, ub):
-        el, eb = l == u, lb == ub          # pinned rows -> equalities
-        fl, fu = np.isfinite(l) & ~el, np.isfinite(u) & ~el
-        bl, bu = np.isfinite(lb) & ~eb, np.isfinite(ub) & ~eb
+        el, eb, fl, fu, bl, bu = _layout_masks(l, u, lb, ub)
         key = (n, Aeq.shape[0], el.tobytes(), eb.tobytes(), fl.tobytes(),
                fu.tobytes(), bl.tobytes(), bu.tobytes())
         if key == self._key:
@@ -1184,21 +1452,25 @@ class WbcCore:
                 off if off.any() else None)
 
     def _contact_rows(self, active_corners):
-        """Row indices (into the 24 corner rows) and weights of the active
-        corners; cached per contact pattern (8 bools)."""
-        key = tuple(bool(a) for a in active_corners)
+        """(row indices into the 24 corner rows, their weights, (left,
+        right) foot has an active corner) of the active corners (8 bools);
+        cached per contact pattern."""
+        act = np.asarray(active_corners, bool)
+        key = act.tobytes()
         sel = self._contact_sel.get(key)
         if sel is None:
-            idx = np.flatnonzero(np.repeat(np.asarray(key, bool), 3))
+            idx = np.flatnonzero(np.repeat(act, 3))
+            feet = (bool(act[0:4].any()), bool(act[4:8].any()))
             if idx.size == 0:
-                sel = (None, None)
+                sel = (None, None, feet)
             elif idx.size == idx[-1] - idx[0] + 1:
                 # Contiguous: a slice, so the rows are views.
                 sel = (slice(int(idx[0]), int(idx[-1]) + 1),
-                       np.full(idx.size, self.cfg.weights.contact_points))
+                       np.full(idx.size, self.cfg.weights.contact_points),
+                       feet)
             else:
                 sel = (idx, np.full(idx.size,
-                                    self.cfg.weights.contact_points))
+                                    self.cfg.weights.contact_points), feet)
             self._contact_sel[key] = sel
         return sel
 
@@ -1207,10 +1479,16 @@ class WbcCore:
         ``refs.contact_upper`` (fractions per corner) if given, else the
         foot's ``refs.support`` weight for its four corners."""
         cu = getattr(refs, "contact_upper", None)
-        frac = (np.repeat(np.asarray(refs.support, float), 4) if cu is None
-                else np.asarray(cu, float))
-        upper = np.minimum(np.maximum(frac, 0.0), 1.0) * self.rho_max
-        upper[~(frac > 0.0)] = 0.0
+        # min(max(frac, 0), 1) rho_max, and 0 where not frac > 0 (NaN).
+        if cu is None:
+            # Per foot, on floats.
+            u = [min(f, 1.0) * self.rho_max if f > 0.0 else 0.0
+                 for f in np.asarray(refs.support, float).tolist()]
+            upper = np.array([u[0]] * 4 + [u[1]] * 4)
+        else:
+            frac = np.asarray(cu, float)
+            upper = np.where(frac > 0.0, np.minimum(frac, 1.0), 0.0) * \
+                self.rho_max
         off = self.heel_layout(refs)[1]
         if off is not None:
             upper[off] = 0.0
@@ -1256,16 +1534,18 @@ class WbcCore:
         rows.append((self._J_pelvis, wd, self._w_pelvis))
         # Feet: contact corners (active) or swing-foot task.
         upper = self.contact_upper(refs)
-        act = upper > 0.0
-        active = (bool(act[0:4].any()), bool(act[4:8].any()))
-        sel, w_c = self._contact_rows(act)
+        sel, w_c, active = self._contact_rows(upper > 0.0)
         if sel is not None:
             # Contact-point accelerations = 0 (Table 3.1: K = B = 0):
             # r = 0 - Jdot v (contact_task_rows).
             rows.append((terms.Jc[sel], -terms.Jcdot_v[sel], w_c))
         kpl, kdl, kil, kpa, kda, kia = self._swing_gains
         hold = getattr(refs, "foot_hold", None)
-        for k in range(2):
+        feet = range(2)
+        if active[0] and active[1] and hold is None:
+            I[6:18] = 0.0         # double support, no foot held: no task
+            feet = ()
+        for k in feet:
             s = slice(6 + 6 * k, 12 + 6 * k)
             if active[k]:
                 I[s] = 0.0
