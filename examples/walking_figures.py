@@ -19,7 +19,15 @@ steps, 0.32 s double support, blocks 0.075 and 0.15 m tall) and writes
                                 DCM and the plan's VRP, with the soles
   walk_metrics.json
 
---scenario walks another scenario with a !Walk behaviour for either set.
+With ``--fig 3.12`` runs ``walk_cement.yaml``, ``walk_gravel.yaml`` and
+``walk_grass.yaml`` (the same plan and controller block) and writes
+
+  fig3_12_cop_error.png         horizontal CoP error norm of each walk
+                                and its support state
+  walk_metrics.json             {scenario: metrics}
+
+--scenario walks another scenario with a !Walk behaviour for the cement
+and 4.8 sets.
 
 Usage: python examples/walking_figures.py --out-dir OUT [--fig 4.8]
        [--scenario SCENARIO.yaml] [--plan PLAN.yaml] [--duration S]
@@ -43,7 +51,9 @@ from thor_drake.scenario import load_scenario  # noqa: E402
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 SCENARIO = DIAGRAMS / "walk_cement.yaml"
 #: The figure sets of --fig and the scenario each walks by default.
-FIGURES = {"cement": SCENARIO, "4.8": DIAGRAMS / "cinder_blocks.yaml"}
+FIGURES = {"cement": SCENARIO, "4.8": DIAGRAMS / "cinder_blocks.yaml",
+           "3.12": (SCENARIO, DIAGRAMS / "walk_gravel.yaml",
+                    DIAGRAMS / "walk_grass.yaml")}
 
 
 def run(*, out_dir, plan=None, duration=None, record=False,
@@ -56,6 +66,8 @@ def run(*, out_dir, plan=None, duration=None, record=False,
                              f"not {fig!r}")
     out_dir = io.make_output_dir(out_dir)
     overrides = [f"controller.behavior.plan={plan}"] if plan else []
+    if fig == "3.12":
+        return _terrain_cop_errors(out_dir, overrides, duration)
     s = load_scenario(scenario or FIGURES[fig], overrides=overrides)
     html = out_dir / "walk.html" if record else None
     result = run_scenario(scenario=s, duration=duration,
@@ -69,12 +81,35 @@ def run(*, out_dir, plan=None, duration=None, record=False,
     return result.metrics
 
 
+def _terrain_cop_errors(out_dir, overrides, duration) -> dict:
+    """Fig. 3.12: the three terrain walks, one after the other."""
+    import json
+
+    from thor_drake.control.walk_plots import plot_cop_error
+
+    series, fell, metrics = {}, {}, {}
+    for path in FIGURES["3.12"]:
+        name = path.stem
+        result = run_scenario(scenario=load_scenario(path,
+                                                     overrides=overrides),
+                              duration=duration)
+        series[name] = walk_series(result)
+        m = result.metrics
+        fell[name] = m.get("fell_time_s") if m.get("fell") else None
+        metrics[name] = m
+    plot_cop_error(series, out_dir / "fig3_12_cop_error.png", fell=fell)
+    io.write_atomic(out_dir / "walk_metrics.json",
+                    json.dumps(metrics, indent=1, default=float))
+    return metrics
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out-dir", required=True, help="output folder")
     p.add_argument("--fig", choices=sorted(FIGURES), default="cement",
                    help="cement: Figs. 2.17, 3.9-3.11 on walk_cement.yaml "
-                   "(default); 4.8: Fig. 4.8 on cinder_blocks.yaml")
+                   "(default); 4.8: Fig. 4.8 on cinder_blocks.yaml; 3.12: "
+                   "Fig. 3.12 on the cement, gravel and grass walks")
     p.add_argument("--scenario", default=None,
                    help="another walking scenario (default the figure "
                    "set's)")

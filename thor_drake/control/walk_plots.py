@@ -272,3 +272,59 @@ def _plot_hip_torques(s, path):
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
     return path
+
+
+def cop_error_norm(series: dict) -> tuple:
+    """(t, |CoP error|): the horizontal distance (m) between the F/T CoP
+    of the loaded feet and the eCMP reference (the CoP reference of
+    Fig. 3.11) on ``t_state``, NaN where no foot carries load; and the
+    support state on the same samples (0 double, 1 single support), the
+    two curves of Fig. 3.12."""
+    s = series
+    j = np.clip(np.searchsorted(s["t"], s["t_state"], side="right") - 1,
+                0, len(s["t"]) - 1)
+    err = np.linalg.norm(s["cop_measured"] - s["ecmp"][0:2, j], axis=0)
+    single = (np.min(s["support"][:, j], axis=0) <= 0.0).astype(float)
+    return s["t_state"], err, single
+
+
+def plot_cop_error(series_by_name: dict, path, *, fell=None):
+    """Fig. 3.12: top, the horizontal CoP error norm (F/T CoP against the
+    eCMP reference) of each walk; bottom, its support state (0 double,
+    1 single support).  ``series_by_name``: {label: walk_series};
+    ``fell``: {label: fall time or None}, marked on the curve.  Writes
+    ``path``; returns it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from thor_drake.io import make_output_dir, save_figure_atomic
+
+    path = Path(path)
+    make_output_dir(path.parent)
+    fell = fell or {}
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 1]})
+    for k, (name, s) in enumerate(series_by_name.items()):
+        t, err, single = cop_error_norm(s)
+        ok = t > 0.0
+        t_fall = fell.get(name)
+        if t_fall is not None:
+            ok &= t <= t_fall
+        label = name if t_fall is None else f"{name} (fell at {t_fall:.1f} s)"
+        axes[0].plot(t[ok], 100.0 * err[ok], f"C{k}", lw=0.8, label=label)
+        axes[1].plot(t[ok], single[ok] + 0.04 * k, f"C{k}", lw=0.9)
+        if t_fall is not None:
+            axes[0].axvline(t_fall, color=f"C{k}", ls=":", lw=1.0)
+    axes[0].set_ylabel("|CoP error| (cm)")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[0].set_title("Fig. 3.12: horizontal CoP error while walking")
+    axes[1].set_yticks([0, 1])
+    axes[1].set_yticklabels(["double", "single"])
+    axes[1].set_ylabel("support")
+    axes[1].set_xlabel("t (s)")
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return path
