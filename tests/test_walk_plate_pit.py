@@ -64,10 +64,12 @@ def test_plate_and_pit_absent_from_the_plan(tmp_path):
     # Each landing is where the sole really is: on the plate, in the pit.
     assert plate["foothold"][2] == pytest.approx(0.03, abs=0.005)
     assert pit["foothold"][2] == pytest.approx(-0.03, abs=0.005)
-    # The schedule shifts: each next step is timed from the real
-    # touchdown (3.5 s steps), not from the original timetable.
+    # The schedule: an early touchdown lengthens the coming double
+    # support, so the next step keeps its planned time (3.5 s after the
+    # plate step's planned touchdown); a late one shifts the next step,
+    # timed from the real touchdown.
     assert pit["planned_touchdown_s"] == pytest.approx(
-        plate["touchdown_s"] + 3.5, abs=0.02)
+        plate["planned_touchdown_s"] + 3.5, abs=0.02)
     assert m["steps"][3]["planned_touchdown_s"] == pytest.approx(
         pit["touchdown_s"] + 3.5, abs=0.02)
     assert m["final_position_error_m"] < 0.05

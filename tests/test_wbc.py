@@ -555,6 +555,7 @@ def test_rho_min_keeps_every_loaded_corner_loaded(cm):
     fz = {}
     for rho_min in (0.0, 4.0):
         cfg = mut.WbcConfig(rho_min_n=rho_min)
+        cfg.weights.cop_regularization = 0.0   # the bound alone
         core = mut.WbcCore(cfg, cm)
         r = core.tick(x, refs, np.zeros(18), np.zeros(30))
         assert r.status == mut.STATUS_OK

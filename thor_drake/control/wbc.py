@@ -125,7 +125,15 @@ class WbcWeights:
         cop_regularization: weight [(N m)^-2] of each loaded sole's
             moment about its centre (the x and y moments of its corner
             forces, i.e. its CoP offset times its load).  Not in the
-            dissertation; see "CoP regularization" above.
+            dissertation (the CoP objective of IHMC's momentum-based
+            controller is the same idea).  The terrain walks use 0.03, 3%
+            of the k_dot weight: in single support, where the sole's
+            moment is what the k_dot task asks for, it gives way by about
+            3%; in double support, where the two feet's load split can
+            make the same net CoP, it
+            decides the split, so that each sole stays near flat on
+            compliant ground (docs/wbc.md).  0 (the default) gives the
+            eq. 3.12 cost.
     """
     linear_momentum: float = 10.0      # Table 3.1 (l_dot, N)
     angular_momentum: float = 1.0      # Table 3.1 (k_dot, N m)
@@ -261,8 +269,11 @@ class WbcConfig:
             ramps out with an unloading foot): every loaded corner then
             carries at least 4 rho_min / sqrt(1 + mu^2) of normal force,
             which keeps a lightly loaded foot's CoP near its centre.  Not
-            in the dissertation (eq. 3.16 has rho >= 0); see "Minimum
-            corner force" above.
+            in the dissertation (eq. 3.16 has rho >= 0).  The terrain walks
+            use 4 N, the minimum of IHMC's momentum-based controller: 55 N
+            of a foot's load spread over its corners, so a sole carrying
+            65 N cannot put it all on one edge (docs/wbc.md).  0 (the
+            default) gives eq. 3.16.
         torque_limit_scale: multiplies the joint effort limits of eq. 3.15
             (1; a test sets it below the gravity load).
         actuator_force_limit_n: f_max of the parallel hip/ankle SEAs
