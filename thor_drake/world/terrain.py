@@ -215,6 +215,17 @@ class LooseStones:
             the stone barely deforms).
         friction: Coulomb coefficient [-] (stone on stone and rubber on
             stone, 0.6).
+        rigid: With hydroelastic contact, make each stone
+            rigid-hydroelastic instead of compliant [-] (default false).
+            The sole pad, 1/20 as stiff, still meets a stone with a
+            pressure patch, but stone-ground and stone-stone contacts
+            become single points (rigid-vs-rigid falls back to point
+            contact, with the point material): a round stone on flat
+            ground touches at one point anyway.  A compliant stone's
+            fine tetrahedral mesh against a box ground costs about 1 s
+            of wall time per simulated second each (0.04 s rigid), so
+            a walk over two dozen stones needs this (walk_gravel.yaml).
+            No effect under point contact.
     """
 
     footholds_xy: list[list[float]] = field(default_factory=list)
@@ -225,6 +236,7 @@ class LooseStones:
     density: float = 2600.0
     hydroelastic_modulus: float = 5.0e8
     friction: float = 0.6
+    rigid: bool = False
 
 
 #: The ``features`` list element: a tagged union (``!Plate {}``...).
@@ -338,8 +350,8 @@ class Grass:
 class Gravel:
     """Randomly tilted small stones fixed on stiff ground (Fig. 3.8).
 
-    Stones are boxes welded to the world, half-buried (centre at z = 0),
-    so the surface is uneven at the scale of the foot spheres (loose
+    Stones are boxes welded to the world, half-buried (centre at z = 0,
+    or ``embed_depth`` below), so the surface is uneven at the scale of the foot spheres (loose
     stones that shift underfoot: the :class:`LooseStones` feature, on
     this or any terrain).  Outside the patch the ground is
     flat at z = 0.  The layout is drawn from ``random_seed`` given to
@@ -364,6 +376,12 @@ class Gravel:
             z axis and world z), drawn uniformly in [0, bound] about a
             uniformly random horizontal axis; yaw is uniform.
         friction: Coulomb coefficient [-] (rubber on rock, 0.7).
+        embed_depth: Depth [m] of the stone centres below the ground
+            surface (0: half-buried, tops 1-3.5 cm above the ground).
+            A deeper bed keeps the stone tops near the level of the
+            ground around the patch, as gravel poured flush with a path
+            (the tops keep their spread, so a sole still rests tilted on
+            the highest few); at most ``piece_size_max / 2``.
         point_stiffness: [N/m] per contact point, stones and ground (stiff).
         relaxation_time: [s] (SAP).
         hunt_crossley_dissipation: [s/m] (lagged/similar).
@@ -379,6 +397,7 @@ class Gravel:
     piece_size_max: float = 0.05
     max_tilt_deg: float = 20.0
     friction: float = 0.7
+    embed_depth: float = 0.0
     point_stiffness: float = 1.0e7
     relaxation_time: float = 2.0e-3
     hunt_crossley_dissipation: float = 10.0
@@ -948,6 +967,8 @@ def validate_features(config, prefix: str) -> None:
             _positive(f"{q}.density", f.density)
             _positive(f"{q}.hydroelastic_modulus", f.hydroelastic_modulus)
             _nonneg(f"{q}.friction", f.friction)
+            if not isinstance(f.rigid, bool):
+                _fail(f"{q}.rigid", "must be true or false", f.rigid)
 
 
 def validate_terrain(config, prefix: str | None = None) -> None:
@@ -994,6 +1015,10 @@ def validate_terrain(config, prefix: str | None = None) -> None:
         _nonneg(f"{p}.max_tilt_deg", config.max_tilt_deg)
         if config.max_tilt_deg > 90:
             _fail(f"{p}.max_tilt_deg", "must be <= 90", config.max_tilt_deg)
+        _nonneg(f"{p}.embed_depth", config.embed_depth)
+        if config.embed_depth > 0.5 * config.piece_size_max:
+            _fail(f"{p}.embed_depth", "must be <= piece_size_max / 2 "
+                  f"({0.5 * config.piece_size_max})", config.embed_depth)
     elif isinstance(config, CinderBlocks):
         if len(config.blocks) > MAX_TERRAIN_ITEMS:
             _fail(f"{p}.blocks", f"must list at most {MAX_TERRAIN_ITEMS} "
@@ -1291,7 +1316,8 @@ def _gravel_layout(config: Gravel, random_seed: int) -> list[GravelPiece]:
              @ RotationMatrix.MakeZRotation(yaw))
         pieces.append(GravelPiece(
             name=f"gravel_{i:04d}", size=size,
-            X_WP=RigidTransform(R, [x, y, 0.0]), tilt_rad=tilt))
+            X_WP=RigidTransform(R, [x, y, -config.embed_depth]),
+            tilt_rad=tilt))
     return pieces
 
 
@@ -1663,16 +1689,19 @@ STONE_RESOLUTION_FRACTION = 0.25
 _PLACEMENT_TRIES = 400
 
 
-def _piece_props(hydro, friction, modulus, size):
-    from pydrake.geometry import AddCompliantHydroelasticProperties
+def _piece_props(hydro, friction, modulus, size, rigid=False):
+    from pydrake.geometry import (AddCompliantHydroelasticProperties,
+                                  AddRigidHydroelasticProperties)
 
     props = make_proximity_properties(dict(
         friction=friction, point_stiffness=PIECE_POINT_STIFFNESS,
         relaxation_time=PIECE_RELAXATION_TIME,
         hunt_crossley_dissipation=PIECE_HUNT_CROSSLEY_DISSIPATION))
-    if hydro:
-        AddCompliantHydroelasticProperties(
-            STONE_RESOLUTION_FRACTION * float(min(size)), modulus, props)
+    hint = STONE_RESOLUTION_FRACTION * float(min(size))
+    if hydro and rigid:
+        AddRigidHydroelasticProperties(hint, props)
+    elif hydro:
+        AddCompliantHydroelasticProperties(hint, modulus, props)
     return props
 
 
@@ -1768,7 +1797,8 @@ def _add_pieces(plant, b, config, info, plane, hydro, key, random_seed,
                 body = plant.AddRigidBody(name, b.instance, M)
                 plant.SetDefaultFloatingBaseBodyPose(body, X_WP)
                 props = _piece_props(hydro, ls.friction,
-                                     ls.hydroelastic_modulus, size)
+                                     ls.hydroelastic_modulus, size,
+                                     rigid=stone and ls.rigid)
                 plant.RegisterCollisionGeometry(
                     body, RigidTransform(), shape, name, props)
                 plant.RegisterVisualGeometry(
