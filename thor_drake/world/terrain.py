@@ -351,11 +351,11 @@ class Gravel:
     """Randomly tilted small stones fixed on stiff ground (Fig. 3.8).
 
     Stones are boxes welded to the world, half-buried (centre at z = 0,
-    or ``embed_depth`` below), so the surface is uneven at the scale of the foot spheres (loose
-    stones that shift underfoot: the :class:`LooseStones` feature, on
-    this or any terrain).  Outside the patch the ground is
-    flat at z = 0.  The layout is drawn from ``random_seed`` given to
-    :func:`add_terrain`.
+    or ``embed_depth`` below), so the surface is uneven at the scale of
+    the foot spheres (loose stones that shift underfoot: the
+    :class:`LooseStones` feature, on this or any terrain).  Outside the
+    patch the ground is flat at z = 0.  The layout is drawn from
+    ``random_seed`` given to :func:`add_terrain`.
 
     Args:
         center_xy: Patch centre [m] in world x, y.
