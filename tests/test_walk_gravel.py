@@ -130,7 +130,7 @@ def test_walk_gravel_walks_every_step():
     gravel, so check_walk is not used: the DCM error is 3.7 cm RMS and
     11.6 cm peak (bounds 2 and 6 cm) as the soles rock on the stones,
     and 14 of the 5250 QP ticks fail (docs/walking.md).  Wall time:
-    8 min on a 2-core machine shared with other simulations (real-time
+    8-9 min on a 2-core machine shared with other simulations (real-time
     factor 0.075; 11 min beside another walk)."""
     m = run(scenario=load_scenario(
         ROOT / "diagrams" / "walk_gravel.yaml")).metrics
