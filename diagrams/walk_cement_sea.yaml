@@ -27,5 +27,10 @@ controller: !WholeBodyQp
   behavior: !Walk
     plan: plans/walk_cement.yaml
     start_time_s: 1.0
+    # The replan's eCMP from the new stance's centre, as before: through
+    # the SEAs, the stance-toe start together with the kept schedule gave
+    # a 21.6 mm RMS DCM error (either one alone: 4.9 / 5.1 mm;
+    # docs/walking.md).
+    replan_from_stance_ecmp: false
 metrics:
   settle_time_s: 1.0
