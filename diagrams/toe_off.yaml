@@ -17,6 +17,10 @@ actuation: !IdealActuation
 controller: !WholeBodyQp
   rate_hz: 150.0
   solver: quadprog
+  # The minimum corner force and the CoP regularization (docs/wbc.md):
+  # each sole stays near flat on compliant ground.
+  rho_min_n: 4.0
+  weights: {cop_regularization: 0.03}
   behavior: !Walk
     plan: plans/toe_off.yaml
     start_time_s: 1.0
