@@ -17,6 +17,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
+from walk_checks import check_completed
 
 import thor_drake.world.terrain as mut
 from thor_drake.errors import ThorInputError
@@ -134,9 +135,5 @@ def test_walk_gravel_walks_every_step():
     factor 0.075; 11 min beside another walk)."""
     m = run(scenario=load_scenario(
         ROOT / "diagrams" / "walk_gravel.yaml")).metrics
-    assert not m["fell"], m["fell_reason"]
     assert m["steps_planned"] == 9
-    assert m["steps_completed"] == m["steps_planned"], m["steps"]
-    assert m["walk_mode_final"] == "final"
-    assert m["final_position_error_m"] < 0.05
-    assert m["touchdowns_before_contact"] == 0
+    check_completed(m)
