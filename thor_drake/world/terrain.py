@@ -73,7 +73,8 @@ BALANCE_BOARD_JOINT = "balance_board_hinge"
 GROUND_VISUAL_HALF_EXTENT = 10.0
 #: Thickness [m] of that visual box (its top face is the ground surface).
 GROUND_VISUAL_THICKNESS = 0.02
-#: Size [m] of the box ground used under Gravel, CinderBlocks and Steps.
+#: Size [m] of the box ground around pits (cut into cells around each pit);
+#: the other grounds are HalfSpaces.
 GROUND_BOX_SIZE = (20.0, 20.0, 1.0)
 
 
@@ -866,6 +867,9 @@ MAX_TERRAIN_ITEMS = 100
 MAX_FREE_PIECES = 40
 #: Most features on one terrain (each pit adds ground boxes).
 MAX_FEATURES = 20
+#: Body carrying the HalfSpace of terrains with extra fixed geometry
+#: (welded to the world; :meth:`_Builder.ground`).
+GROUND_BODY = "terrain_ground"
 #: Half-extent [m] of the flat grounds built of boxes (GROUND_BOX_SIZE).
 GROUND_HALF_EXTENT = 0.5 * GROUND_BOX_SIZE[0]
 #: Deepest pit [m]: the ground boxes are GROUND_BOX_SIZE[2] thick.
@@ -1260,24 +1264,37 @@ class _Builder:
                      color)
 
     def ground(self, color, X_WG=None, *, as_box=False):
-        """Ground whose surface is the xy plane of X_WG (default identity).
+        """Ground whose surface is the xy plane of X_WG (default identity):
+        a HalfSpace.
 
-        A HalfSpace, unless ``as_box``: then a box GROUND_BOX_SIZE (top face
-        on the surface).  Many anchored boxes registered together with an
-        anchored HalfSpace segfault Drake 1.51.1 (FCL's anchored broadphase
-        tree with an infinite AABB; reproduced with ~250 boxes), so terrains
-        with extra fixed geometry use the box ground.
+        On the world body, unless ``as_box``.  Many anchored boxes
+        registered together with an anchored HalfSpace segfault Drake
+        1.51.1 (FCL's anchored broadphase tree with an infinite AABB;
+        reproduced with ~250 boxes), so terrains with extra fixed geometry
+        (``as_box``) put the HalfSpace on a body ``terrain_ground`` welded
+        to the world: one dynamic geometry, out of the anchored tree, and
+        filtered against the anchored terrain (the plant filters bodies
+        welded together).  It used to be a 20 x 20 x 1 m box
+        (GROUND_BOX_SIZE): the same surface, but a compliant sole pad on
+        a box costs 2x its cost on a HalfSpace (Drake's soft-volume /
+        rigid-half-space contact is a special case), measured on the
+        standing plant (4.44 s against 2.63 s for 3 s).
         """
         from pydrake.geometry import Box, HalfSpace
         from pydrake.math import RigidTransform
+        from pydrake.multibody.tree import SpatialInertia
 
         X_WG = X_WG if X_WG is not None else RigidTransform()
+        body = None
         if as_box:
-            lx, ly, lz = GROUND_BOX_SIZE
-            X_WB = X_WG @ RigidTransform([0.0, 0.0, -0.5 * lz])
-            self.box(X_WB, GROUND_BOX_SIZE, "ground", color)
-            return
-        self.collision(X_WG, HalfSpace(), "ground")
+            body = self.plant.AddRigidBody(
+                GROUND_BODY, self.instance,
+                SpatialInertia.SolidBoxWithMass(1.0, 1.0, 1.0, 1.0))
+            self.plant.WeldFrames(self.plant.world_frame(),
+                                  body.body_frame(), X_WG)
+            self.collision(RigidTransform(), HalfSpace(), "ground", body)
+        else:
+            self.collision(X_WG, HalfSpace(), "ground")
         e = GROUND_VISUAL_HALF_EXTENT
         t = GROUND_VISUAL_THICKNESS
         X_GV = RigidTransform([0.0, 0.0, -0.5 * t])
