@@ -364,7 +364,7 @@ def initial_foot_poses(cm, q_joints, *, ground_height=0.0, xy=(0.0, 0.0),
     """World poses (R, p) of the two ``*_sole_frame`` and the pelvis
     rotation at the start pose (soles level on the ground), for the
     controller model ``cm`` (a ``ControllerModel``)."""
-    ctx = cm.plant.CreateDefaultContext()
+    ctx = cm.new_context()
     set_standing_state(cm.plant, ctx, q_joints, ground_height=ground_height,
                        xy=xy, yaw=yaw)
     feet = []

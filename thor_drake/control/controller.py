@@ -19,6 +19,7 @@ from typing import Optional, Union
 
 import numpy as np
 
+from thor_drake.control.model_error import ModelError, validate_model_error
 from thor_drake.control.setpoints import SetpointConfig
 from thor_drake.control.stand import Stand, validate_stand
 from thor_drake.control.step import Walk, validate_walk
@@ -47,14 +48,22 @@ class WholeBodyQp(WbcConfig):
             eq. 3.24).  Unset: the torques go out as optimized, the
             position setpoint is the estimated position and the velocity
             setpoint the estimate advanced by half a tick.
+        model_error: how far the controller's model of the link masses,
+            inertias and centres of mass is from the plant's (seeded
+            random fractions, ``thor_drake/control/model_error.py``);
+            shared by the estimator, the behaviour and the QP.  All zero
+            (the default): the plant's own parameters, the model error of
+            a simulation that builds both from one model file.
     """
     estimator: KalmanEstimator = dc.field(default_factory=KalmanEstimator)
     behavior: BehaviorConfig = dc.field(default_factory=Stand)
     setpoints: Optional[SetpointConfig] = None
+    model_error: ModelError = dc.field(default_factory=ModelError)
 
 
 def validate_whole_body_qp(cfg: WholeBodyQp) -> WholeBodyQp:
     validate_config(cfg)
+    validate_model_error(cfg.model_error)
     if not cfg.estimator.rate_hz > 0:
         raise ThorInputError("controller.estimator.rate_hz must be > 0")
     if isinstance(cfg.behavior, Walk):
@@ -85,7 +94,7 @@ def add_whole_body_controller(builder, station, info, scenario):
     cfg = validate_whole_body_qp(scenario.controller)
     s = scenario
     ground = info.terrain.height_at(*s.initial.xy_m)
-    cm = ControllerModel()
+    cm = ControllerModel(model_error=cfg.model_error)
     q_nom = model.nominal_joint_positions(s.initial.crouch_rad)
     est = builder.AddSystem(StateEstimator(
         config=cfg.estimator, controller_model=cm, ground_height=ground,

@@ -428,7 +428,7 @@ class StepBehavior(LeafSystem):
         validate_walk(config)
         self._cfg = cfg = config
         self._cm = cm = controller_model
-        self._ctx = cm.plant.CreateDefaultContext()
+        self._ctx = cm.new_context()
         self._q = np.asarray(q_reference, float)
         self._period = float(period)
         self._ground = float(ground_height)

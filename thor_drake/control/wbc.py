@@ -459,17 +459,37 @@ class DynamicsTerms:
 class ControllerModel:
     """The 30-actuated controller model (hands welded, nv 36) and its
     context, used as a per-call cache only (set from the given state on
-    every call)."""
+    every call).
 
-    def __init__(self, corners=None):
+    ``model_error`` (a :class:`thor_drake.control.model_error.ModelError`;
+    None or all zero: the plant's parameters) sets the links' masses,
+    inertias and centres of mass apart from the plant's.  They are context
+    parameters: every context of the model comes from :meth:`new_context`
+    (``plant.CreateDefaultContext()`` would have the plant's)."""
+
+    def __init__(self, corners=None, model_error=None):
         from pydrake.multibody.plant import MultibodyPlant
 
         from thor_drake import model
+        from thor_drake.control import model_error as me
 
         self.plant = MultibodyPlant(0.0)
-        model.add_thor(self.plant, "controller")
+        self.instance = mi = model.add_thor(self.plant, "controller")
         self.plant.Finalize()
-        self.context = self.plant.CreateDefaultContext()
+        self.model_error = model_error
+        #: Per link with mass > 0: its LinkError ([] without model error).
+        self.link_errors = []
+        self._inertias = []
+        if model_error is not None and model_error.active:
+            me.validate_model_error(model_error)
+            bodies = [self.plant.get_body(b)
+                      for b in self.plant.GetBodyIndices(mi)]
+            self.link_errors = me.draw_link_errors(model_error, bodies)
+            by_name = {b.name(): b for b in bodies}
+            self._inertias = [
+                (by_name[e.body], me.spatial_inertia(by_name[e.body], e))
+                for e in self.link_errors]
+        self.context = self.new_context()
         self.corners = SOLE_CORNERS if corners is None else corners
         self.joint_map = model.JointMap.make(self.plant)
         p = self.plant
@@ -496,9 +516,17 @@ class ControllerModel:
         """Standing state (soles at z = 0) in the controller model's x."""
         from thor_drake import model
 
-        ctx = self.plant.CreateDefaultContext()
+        ctx = self.new_context()
         model.set_standing_state(self.plant, ctx, q_joints)
         return self.plant.GetPositionsAndVelocities(ctx).copy()
+
+    def new_context(self):
+        """A default context of :attr:`plant` with the model's link
+        parameters (the plant's, or those of ``model_error``)."""
+        ctx = self.plant.CreateDefaultContext()
+        for body, M_BBo_B in self._inertias:
+            body.SetSpatialInertiaInBodyFrame(ctx, M_BBo_B)
+        return ctx
 
     def _setup_fast_path(self):
         """Constants of :meth:`terms`: the Jacobian arguments."""
@@ -513,7 +541,7 @@ class ControllerModel:
         # tau_g = M[3:6]^T g (terms) needs the base's linear velocity in
         # world axes at the pelvis origin: checked at a rotated, moved
         # posture with bent joints.
-        ctx = p.CreateDefaultContext()
+        ctx = self.new_context()
         q = p.GetPositions(ctx)
         q[self.base_q:self.base_q + 4] = [0.9, 0.1, -0.3, 0.3]
         q[self.base_q:self.base_q + 4] /= np.linalg.norm(

@@ -328,7 +328,7 @@ class StateEstimator(LeafSystem):
         self._cm = controller_model
         cm = controller_model
         self._plant = cm.plant
-        self._ctx = cm.plant.CreateDefaultContext()   # per-call cache
+        self._ctx = cm.new_context()   # per-call cache
         self._dt = 1.0 / config.rate_hz
         self._corners = SOLE_CORNERS
         self._Kj = steady_state_gain((config.joint_accel_std * self._dt) ** 2,
