@@ -508,6 +508,125 @@ def test_auto_success_is_walk_completed_for_a_walk(tmp_path):
 
 
 # ---------------------------------------------------------------------------
+# Pushes at a gait phase (push.swing_step, push.swing_fraction)
+# ---------------------------------------------------------------------------
+def _walk_phases(scenario):
+    """The walk's single-support phases in scenario time: the plan's own
+    schedule (FootstepPlan.phases) shifted by start_time_s."""
+    from thor_drake.planning.footsteps import FootstepPlan
+
+    beh = scenario.controller.behavior
+    plan = FootstepPlan.load(beh.plan)
+    return [(beh.start_time_s + p.t_start, beh.start_time_s + p.t_end)
+            for p in plan.phases() if p.kind == "single"]
+
+
+def test_a_push_at_a_swing_fraction_starts_at_that_phase():
+    from thor_drake.scenario import load_scenario
+
+    s = load_scenario(WALK, overrides=["push.swing_step=2",
+                                       "push.swing_fraction=0.45",
+                                       "push.time_s=99"])
+    lift, touchdown = _walk_phases(s)[2]
+    assert lift == pytest.approx(1.0 + 2 * 3.5 + 1.3125, abs=1e-12)
+    assert s.push.time_s == pytest.approx(
+        lift + 0.45 * (touchdown - lift), abs=1e-12)
+    for k, frac in ((0, 0.0), (8, 1.0), (5, 0.2)):
+        s = load_scenario(WALK, overrides=[f"push.swing_step={k}",
+                                           f"push.swing_fraction={frac}"])
+        lift, touchdown = _walk_phases(s)[k]
+        assert s.push.time_s == pytest.approx(
+            lift + frac * (touchdown - lift), abs=1e-12)
+    # Without the two keys the push stays at push.time_s.
+    s = load_scenario(WALK, overrides=["push.time_s=4.5"])
+    assert s.push.time_s == 4.5
+
+
+def test_a_plan_with_a_pause_keeps_the_behaviours_schedule(tmp_path):
+    """A step with a later start_s: the behaviour re-times each step from
+    the previous touchdown (sub_plan), so the resolved time follows the
+    steps back to back, as the behaviour walks them."""
+    from thor_drake.scenario import load_scenario
+
+    steps = [("left", 0.25, 0.8, 0.2, None), ("right", 0.5, 0.9, 0.3, 1.3),
+             ("left", 0.75, 0.8, 0.2, None)]
+    text = ("initial:\n  left_foot: [0.0, 0.095, 0.0, 0.0]\n"
+            "  right_foot: [0.0, -0.095, 0.0, 0.0]\ncom_height_m: 0.8\n"
+            "single_support_com_height_m: 0.8\nsteps:\n")
+    for foot, x, dur, ds, start in steps:
+        y = 0.095 if foot == "left" else -0.095
+        text += (f"  - {{foot: {foot}, pose: [{x}, {y}, 0.0, 0.0], "
+                 f"duration_s: {dur}, double_support_s: {ds}"
+                 + (f", start_s: {start}" if start else "") + "}\n")
+    (tmp_path / "plan.yaml").write_text(text)
+    s = load_scenario(WALK, overrides=[
+        f"controller.behavior.plan={tmp_path / 'plan.yaml'}",
+        "push.swing_step=1", "push.swing_fraction=0.5"])
+    # The plan's own schedule has step 1 lift off at 1.3 + 0.3 (0.5 s
+    # later than back to back); the behaviour lifts it off 0.3 s after
+    # step 0's touchdown at 0.8.
+    lift = s.controller.behavior.start_time_s + 0.8 + 0.3
+    assert _walk_phases(s)[1][0] == pytest.approx(lift + 0.5)
+    assert s.push.time_s == pytest.approx(lift + 0.5 * 0.6, abs=1e-12)
+
+
+@pytest.mark.parametrize("overrides, key", [
+    (["push.swing_step=9", "push.swing_fraction=0.5"], "push.swing_step"),
+    (["push.swing_step=-1", "push.swing_fraction=0.5"], "push.swing_step"),
+    (["push.swing_step=2", "push.swing_fraction=1.5"],
+     "push.swing_fraction"),
+    (["push.swing_step=2", "push.swing_fraction=-0.1"],
+     "push.swing_fraction"),
+    (["push.swing_step=2", "push.swing_fraction=.nan"],
+     "push.swing_fraction"),
+    (["push.swing_step=2"], "push.swing_step needs push.swing_fraction"),
+    (["push.swing_fraction=0.2"],
+     "push.swing_fraction needs push.swing_step"),
+])
+def test_bad_swing_phases_are_input_errors_naming_the_key(overrides, key):
+    from thor_drake.scenario import load_scenario
+
+    with pytest.raises(ThorInputError, match=key.replace(".", r"\.")):
+        load_scenario(WALK, overrides=overrides)
+
+
+def test_a_swing_phase_needs_a_walk(capsys):
+    from thor_drake.scenario import load_scenario
+
+    with pytest.raises(ThorInputError, match=r"push\.swing_step needs "
+                       r"controller: !WholeBodyQp with behavior: !Walk"):
+        load_scenario(STAND_DOUBLE, overrides=["push.swing_step=0",
+                                               "push.swing_fraction=0.5"])
+    code = cli.main(["run", str(STAND), "--set", "push.swing_step=0",
+                     "--set", "push.swing_fraction=0.5"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INPUT_ERROR
+    assert err.startswith("thor-drake: error: ") and "!Walk" in err
+
+
+def test_a_sweep_over_swing_fractions_checks_the_resolved_times(tmp_path):
+    path = write_sweep(tmp_path, f"scenario: {WALK}\nduration_s: 13.0\n"
+                       "success: not_fell\n"
+                       "fixed:\n  push.swing_step: 2\n"
+                       "axes:\n  push.swing_fraction: [0.2, 0.45, 0.7]\n")
+    plan = mut.plan_sweep(path)
+    assert len(plan.cases) == 3
+    # Step 2's swing is 9.31-11.5 s: a 10 s run ends before 0.45 of it.
+    path.write_text(path.read_text().replace("duration_s: 13.0",
+                                             "duration_s: 10.0"))
+    with pytest.raises(ThorInputError, match=r"case push\.swing_fraction="
+                       r"0\.45: push\.time_s \(10\.2969 s\) is not before "
+                       "the end of the run"):
+        mut.plan_sweep(path)
+    # The two keys go together across sections; a bad value still fails
+    # in its own section.
+    path.write_text(path.read_text().replace("0.7]", "1.5]"))
+    with pytest.raises(ThorInputError, match=r"axes\.push\.swing_fraction: "
+                       r"push\.swing_fraction must be in \[0, 1\]"):
+        mut.plan_sweep(path)
+
+
+# ---------------------------------------------------------------------------
 # Ray, the CLI, the shipped example, a real run
 # ---------------------------------------------------------------------------
 def _ray_installed():

@@ -209,7 +209,10 @@ class Push:
 
     Attributes:
         body: body name (default the torso).
-        time_s: start time (s).
+        time_s: start time (s).  With ``swing_step`` and
+            ``swing_fraction`` set, replaced when the scenario is loaded
+            by the time of that gait phase (the loaded scenario, its
+            metrics and recording carry the resolved time).
         duration_s: duration (s).
         force_n: force [x, y, z] in world axes (x forward, y left) (N).
         point_m: application point [x, y, z] in the body frame (m), within
@@ -217,12 +220,25 @@ class Push:
             back at chest height, [-0.11, 0, 0.30] (the torso frame's origin
             is on the waist pitch axis, ~12 cm above the CoM; Fig. 3.6
             pushes THOR on the back); on any other body its origin.
+        swing_step: push during the swing of this step of the walk plan
+            (0-based index into its ``steps``); needs ``behavior: !Walk``
+            and ``swing_fraction``.  Unset (the default): at ``time_s``.
+        swing_fraction: where in that step's swing the push starts, in
+            [0, 1]: the push starts at the step's planned lift-off plus
+            this fraction of its planned single support
+            (``duration_s - double_support_s``), in the walk's nominal
+            schedule (``start_time_s``, then the steps back to back, every
+            touchdown on time: ``thor_drake.control.step.planned_swing``).
+            A late touchdown of an earlier step shifts the real swing, not
+            the push.
     """
     body: str = "torso"
     time_s: float = 1.0
     duration_s: float = 0.1
     force_n: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
     point_m: Optional[list[float]] = None
+    swing_step: Optional[int] = None
+    swing_fraction: Optional[float] = None
 
 
 def push_point(push: Push) -> tuple:
@@ -249,6 +265,46 @@ def validate_push(push: Push) -> None:
             raise ThorInputError(
                 f"push.point_m must lie within {PUSH_POINT_MAX_M:g} m of "
                 f"the body origin, got {p!r}")
+
+
+def resolve_push_phase(s: "Scenario") -> None:
+    """Sets ``push.time_s`` from ``push.swing_step`` and
+    ``push.swing_fraction`` (see :class:`Push`), if they are set.
+
+    Raises:
+        ThorInputError: one of the two without the other, no ``!Walk``
+            behaviour, a step index outside the plan or a fraction
+            outside [0, 1], naming the key.
+    """
+    p = s.push
+    if p is None or (p.swing_step is None and p.swing_fraction is None):
+        return
+    if p.swing_step is None or p.swing_fraction is None:
+        have, need = (("swing_step", "swing_fraction")
+                      if p.swing_fraction is None
+                      else ("swing_fraction", "swing_step"))
+        raise ThorInputError(f"push.{have} needs push.{need}: set both "
+                             "(a push at a phase of a step's swing) or "
+                             "neither (a push at push.time_s)")
+    from thor_drake.control.step import (Walk, load_walk_plan,
+                                         planned_swing)
+
+    behavior = getattr(s.controller, "behavior", None)
+    if not isinstance(behavior, Walk):
+        raise ThorInputError(
+            "push.swing_step needs controller: !WholeBodyQp with behavior: "
+            "!Walk (a walk plan whose step to push in); without one, set "
+            "push.time_s")
+    plan = load_walk_plan(behavior)
+    n = len(plan.steps)
+    if isinstance(p.swing_step, bool) or not isinstance(p.swing_step, int) \
+            or not 0 <= p.swing_step < n:
+        raise ThorInputError(
+            f"push.swing_step must be a step index in [0, {n - 1}] (the "
+            f"plan {plan.source} has {n} steps), got {short(p.swing_step)}")
+    _within("push.swing_fraction", p.swing_fraction, 0.0, 1.0)
+    lift, touchdown = planned_swing(behavior, plan, p.swing_step)
+    p.time_s = float(lift + p.swing_fraction * (touchdown - lift))
 
 
 @dc.dataclass
@@ -512,6 +568,7 @@ def validate(s: Scenario) -> Scenario:
                          getattr(s.controller.gains, f.name))
     if s.push is not None:
         validate_push(s.push)
+        resolve_push_phase(s)
     _number("visualization.publish_period_s",
             s.visualization.publish_period_s)
     if not s.visualization.publish_period_s >= MIN_PUBLISH_PERIOD_S:

@@ -445,26 +445,38 @@ def plan_sweep(path) -> Plan:
     text = read_text(scenario_path)
     sha = hashlib.sha256(text.encode()).hexdigest()
 
-    def load(where, overrides):
-        try:
+    def load(where, overrides, context=None):
+        """The scenario with ``overrides``; a section's values that
+        fail alone are tried once more with ``context`` (the first
+        value of every other section) under them, for keys that only go
+        together (push.swing_step and push.swing_fraction)."""
+        def attempt(o):
             return load_scenario(scenario_path, overrides=[
-                override_text(k, v) for k, v in overrides.items()])
+                override_text(k, v) for k, v in o.items()])
+        try:
+            return attempt(overrides)
         except ThorInputError as e:
+            if context:
+                try:
+                    return attempt({**context, **overrides})
+                except ThorInputError:
+                    pass
             raise ThorInputError(
                 f"{source}: {where}: {_strip_set(str(e))}") from None
 
     fixed = dict(sweep.fixed)
-    base = load("fixed", fixed)
+    context = _first_values(sweep)
+    base = load("fixed", fixed, context)
     duration = (base.simulation_duration if sweep.duration_s is None
                 else sweep.duration_s)
     # Each value alone first, so that the message names its section.
     for key, values in sweep.axes.items():
         for v in values:
-            load(f"axes.{key}", {**fixed, key: v})
+            load(f"axes.{key}", {**fixed, key: v}, context)
     if sweep.random is not None:
         for key, ax in sweep.random.axes.items():
             for v in (ax.uniform or ax.integers or ax.choice):
-                load(f"random.axes.{key}", {**fixed, key: v})
+                load(f"random.axes.{key}", {**fixed, key: v}, context)
     b = sweep.bisect
     directions = None
     if b is not None:
@@ -473,7 +485,7 @@ def plan_sweep(path) -> Plan:
         for d in directions:
             for x in (b.low, b.high):
                 value = float(x) if d is None else [v * x for v in d]
-                load("bisect", {**fixed, b.key: _clean(value)})
+                load("bisect", {**fixed, b.key: _clean(value)}, context)
     criterion = sweep.success
     if b is not None and b.success is not None:
         criterion = b.success
@@ -530,6 +542,23 @@ def plan_sweep(path) -> Plan:
                                         is not None else None)
                 plan.cases.append(case)
     return plan
+
+
+def _first_values(sweep: Sweep) -> dict:
+    """{key: the first value it takes} over the axes, the random keys and
+    the bisection (its ``low`` along its first direction)."""
+    out = {k: v[0] for k, v in sweep.axes.items() if v}
+    if sweep.random is not None:
+        for key, ax in sweep.random.axes.items():
+            spec = ax.uniform or ax.integers or ax.choice
+            if spec:
+                out[key] = spec[0]
+    b = sweep.bisect
+    if b is not None and b.key:
+        d = _directions(b)
+        out[b.key] = _clean(float(b.low) if not d else
+                            [v * b.low for v in _unit(d[0])])
+    return out
 
 
 def _case_text(case: Case) -> str:

@@ -365,6 +365,29 @@ def sub_plan(plan: FootstepPlan, first: int, feet, count: int = 0,
                       initial_com_velocity=np.zeros(3))
 
 
+def planned_swing(w: Walk, plan: FootstepPlan, index: int) -> tuple:
+    """(lift-off, touchdown) times (s) of step ``index`` of ``plan`` in
+    the nominal schedule the behaviour follows: the walk starts at
+    ``w.start_time_s``; each step is re-timed by :func:`sub_plan` from
+    the start of its double support (the walk's start, then the previous
+    touchdown), as at every replan, so it lifts off after its
+    ``double_support_s`` and touches down at its ``duration_s``; every
+    touchdown on time.  (A later touchdown delays what follows; an early
+    one keeps the next lift-off with ``early_touchdown_keeps_schedule``.)
+    The times are planned ones: the behaviour acts on its controller
+    ticks, up to one tick later."""
+    if not 0 <= index < len(plan.steps):
+        raise ValueError(f"step {index} is not in the plan")
+    feet = (plan.initial_left_foot, plan.initial_right_foot)
+    t0 = float(w.start_time_s)
+    for i in range(index + 1):
+        s0 = sub_plan(plan, i, feet).steps[0]
+        lift = t0 + s0.start_s + s0.double_support_s
+        touchdown = t0 + s0.start_s + s0.duration_s
+        t0 = touchdown
+    return lift, touchdown
+
+
 class WalkState:
     """The behaviour's abstract state.  The DCM trajectory and the swing
     trajectory are never mutated once made, so copies share them."""
