@@ -668,6 +668,59 @@ axes:
                for r in rows) == 2
 
 
+def _same_metrics(a, b, where=""):
+    """Equal to 1e-9 (numbers) or exactly (the rest), wall-clock keys
+    aside; returns the number of numbers compared."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and set(a) == set(b), where
+        return sum(_same_metrics(a[k], b[k], f"{where}.{k}") for k in a
+                   if "wall" not in k and "real_time" not in k)
+    if isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), where
+        return sum(_same_metrics(x, y, f"{where}[{i}]")
+                   for i, (x, y) in enumerate(zip(a, b)))
+    if isinstance(a, float) or isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-9), where
+        return 1
+    assert a == b, where
+    return 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _ray_installed(), reason="Ray is not installed")
+def test_a_real_campaign_is_the_same_in_processes_and_on_ray(
+        tmp_path, monkeypatch, capsys):
+    """Eight real 0.3 s runs of stand.yaml (four pushes x two
+    frictions) through the CLI, once with ``--workers 2`` and once with
+    ``--ray local``: the same runs, every metric the same to 1e-9 (the
+    wall-clock ones aside)."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [str(REPO), os.environ.get("PYTHONPATH", "")]))
+    path = stand_sweep(tmp_path, """\
+axes:
+  push.force_n: [[0.0, 0.0, 0.0], [300.0, 0.0, 0.0], [0.0, -600.0, 0.0],
+                 [2000.0, 0.0, 0.0]]
+  terrain.friction: [0.4, 0.9]
+""")
+    runs = {}
+    for name, flags in (("procs", ["--workers", "2"]),
+                        ("ray", ["--ray", "local", "--workers", "2"])):
+        out = tmp_path / name
+        assert cli.main(["sweep", str(path), "--out", str(out), "--json"]
+                        + flags) == 0
+        assert json.loads(capsys.readouterr().out)["errors"] == 0
+        rows = json.loads((out / "runs.json").read_text())
+        runs[name] = {r["run_id"]: json.loads(
+            (out / "runs" / f"{r['run_id']}.json").read_text())["metrics"]
+            for r in rows}
+    assert len(runs["procs"]) == 8 and set(runs["procs"]) == set(runs["ray"])
+    fell = [m["fell"] for m in runs["procs"].values()]
+    assert 0 < sum(fell) < 8             # the 2000 N push topples it
+    n = sum(_same_metrics(runs["procs"][k], runs["ray"][k], k)
+            for k in runs["procs"])
+    assert n > 8 * 20
+
+
 def test_workers_must_be_positive(tmp_path, capsys):
     path = stand_sweep(tmp_path, "axes:\n  terrain.friction: [0.8]\n")
     code = cli.main(["sweep", str(path), "--out", str(tmp_path / "o"),
