@@ -1,0 +1,27 @@
+# Faults on the cement walk (walk_cement.yaml, the whole 35 s plan): the
+# sensor noise and the controller's model of the robot.  A grid of
+#   - sensors.ahrs_orientation_noise_rad: the AHRS attitude noise at 0, 1,
+#     2 and 4 times its default 0.0087 rad (0.5 deg RMS).  A sweep axis
+#     sets one key, so this scales the attitude noise alone (the other
+#     noise RMS keep their defaults; sensors.noise: false would switch all
+#     of them off);
+#   - controller.model_error.mass_fraction: every link's mass in the
+#     controller's model off by up to +-10 % (0: the exact model);
+# with 10 seeded samples per cell, the same in every cell: random_seed
+# (the sensor noise draws) and controller.model_error.seed (which link is
+# off by how much).  Success: walk_completed (not fallen, every planned
+# step touched down).  80 runs; the Wilson intervals of 10 runs per cell
+# are wide (10 of 10: [0.72, 1.00]).  Frame loss on the setpoint bus
+# needs the SEA chain's bus: walk_cement_sea_bus_loss.yaml.
+#   thor-drake sweep diagrams/sweeps/walk_cement_faults.yaml --out faults
+scenario: ../walk_cement.yaml
+success: walk_completed
+axes:
+  sensors.ahrs_orientation_noise_rad: [0.0, 0.0087, 0.0174, 0.0348]
+  controller.model_error.mass_fraction: [0.0, 0.1]
+random:
+  seed: 1
+  count: 10
+  axes:
+    random_seed: {integers: [0, 4294967295]}
+    controller.model_error.seed: {integers: [0, 4294967295]}
