@@ -277,6 +277,28 @@ def test_cinder_block_tops_at_configured_heights():
         assert rig.info.height_at(*xy) == pytest.approx(h)
 
 
+def test_ground_beside_fixed_geometry_is_a_welded_halfspace():
+    """With a few hundred anchored stones (which beside an anchored
+    HalfSpace segfault Drake 1.51.1) the ground is a HalfSpace on the
+    welded ``terrain_ground`` body, not a finite box: a ball dropped 12 m
+    out, past the old 20 x 20 m box's edge, rests on it at r, and one on
+    the bed rests on a stone, above r."""
+    from pydrake.geometry import HalfSpace
+
+    cfg = mut.Gravel(center_xy=[0.0, 0.0], size_xy=[1.0, 1.0],
+                     num_pieces=300)
+    zs, rig = _drop_balls(cfg, [(12.0, 0.0), (0.0, 0.0)])
+    assert zs[0] == pytest.approx(0.05, abs=1e-3)
+    assert zs[1] > 0.05 + 2e-3
+    plant = rig.plant
+    body = plant.GetBodyByName(mut.GROUND_BODY)
+    inspector = rig.scene_graph.model_inspector()
+    (gid,) = plant.GetCollisionGeometriesForBody(body)
+    assert isinstance(inspector.GetShape(gid), HalfSpace)
+    assert body.index() in [b.index() for b in
+                            plant.GetBodiesWeldedTo(plant.world_body())]
+
+
 def test_steps_tops_at_configured_heights():
     """Each tread holds a ball at heights[i] + r within 1 mm."""
     cfg = mut.Steps(start_x=0.5, tread_depth=0.3, heights=[0.05, 0.12, 0.06])
