@@ -364,7 +364,9 @@ def _contact_wrench(plant, scene_graph, plant_ctx, sole, X_WS):
         nonlocal tau_W, f_W
         f_W = f_W + f_on_sole
         tau_W = tau_W + tau_app + np.cross(p_app - p_WSo, f_on_sole)
-        name = inspector.GetName(other_gid)
+        # The ground of a terrain with fixed geometry is on a welded body
+        # of the terrain model instance: its name comes scoped.
+        name = inspector.GetName(other_gid).rpartition("::")[2]
         by_geometry[name] = by_geometry.get(name, 0.0) + float(f_on_sole[2])
 
     for i in range(results.num_point_pair_contacts()):
