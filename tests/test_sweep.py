@@ -496,6 +496,25 @@ def test_success_criteria():
                          "push_recovered")
     assert not mut.succeeded(rec(**push, dcm_recovery_time_s=2.1),
                              "push_recovered")
+    # "walking": a run cut short of the plan (18 s of a 35 s walk).
+    landed = [{"planned_touchdown_s": t, "touchdown_s": t - 0.05}
+              for t in (4.5, 8.0, 11.5, 15.0)]
+    on = dict(fell=False, sim_time_s=18.0, walk_mode_final="single")
+    assert mut.succeeded(rec(**on, steps=landed), "walking")
+    # Still swinging a step due after the end (and one due 0.3 s before
+    # it: within the margin) is fine; a missed touchdown, the safe mode
+    # or a fall is not.
+    late = {"planned_touchdown_s": 17.7, "touchdown_s": None}
+    assert mut.succeeded(rec(**on, steps=landed + [late]), "walking")
+    missed = dict(late, planned_touchdown_s=15.0)
+    assert not mut.succeeded(rec(**on, steps=landed[:3] + [missed]),
+                             "walking")
+    assert not mut.succeeded(rec(**dict(on, walk_mode_final="safe"),
+                                 steps=landed), "walking")
+    assert not mut.succeeded(rec(**dict(on, fell=True), steps=landed),
+                             "walking")
+    assert not mut.succeeded(rec(fell=False, walk_mode_final="single"),
+                             "walking")
 
 
 def test_auto_success_is_walk_completed_for_a_walk(tmp_path):

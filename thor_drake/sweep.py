@@ -46,7 +46,12 @@ AxisValue = Union[list[float], bool, int, float, str]
 
 #: Success criteria (``success:``): "auto" is ``walk_completed`` for a
 #: scenario with ``behavior: !Walk`` and ``not_fell`` otherwise.
-SUCCESS_CRITERIA = ("auto", "not_fell", "walk_completed", "push_recovered")
+SUCCESS_CRITERIA = ("auto", "not_fell", "walk_completed", "walking",
+                    "push_recovered")
+#: ``walking``: a step planned to touch down more than this before the run
+#: ends must have touched down (s; a step's touchdown may come up to
+#: ``late_touchdown_limit_m`` / the touchdown speed late, about 0.1 s).
+WALKING_MARGIN_S = 0.5
 #: ``push_recovered``: the DCM error back under 1 cm within this time of
 #: the push end (s), the criterion of ``thor-drake push-sweep``.
 PUSH_RECOVERY_TIME_S = 2.0
@@ -137,7 +142,10 @@ class Sweep:
         duration_s: simulated time of every run (s); default the
             scenario's ``simulation_duration``.
         success: "auto", "not_fell", "walk_completed" (not fallen and
-            every planned step completed) or "push_recovered" (not fallen
+            every planned step completed), "walking" (for a run that ends
+            before the plan does: not fallen, the behaviour not in its
+            safe mode, and every step planned to land more than 0.5 s
+            before the end landed) or "push_recovered" (not fallen
             and the DCM error back under 1 cm within 2 s of the push end).
         axes: {dotted key: [values]}: the grid.
         fixed: {dotted key: value}: set on every run.
@@ -408,8 +416,9 @@ def _check_success(criterion, scenario, source):
     from thor_drake.control.controller import WholeBodyQp
 
     behavior = getattr(scenario.controller, "behavior", None)
-    if criterion == "walk_completed" and type(behavior).__name__ != "Walk":
-        raise ThorInputError(f"{source}: success walk_completed needs a "
+    if criterion in ("walk_completed", "walking") and \
+            type(behavior).__name__ != "Walk":
+        raise ThorInputError(f"{source}: success {criterion} needs a "
                              "scenario with behavior: !Walk")
     if criterion == "push_recovered" and (
             not isinstance(scenario.controller, WholeBodyQp)
@@ -864,6 +873,13 @@ def succeeded(record: dict, criterion: str) -> Optional[bool]:
     if criterion == "walk_completed":
         ok = ok and m.get("steps_planned") is not None and \
             m.get("steps_completed") == m.get("steps_planned")
+    elif criterion == "walking":
+        end = m.get("sim_time_s")
+        steps = m.get("steps")
+        ok = ok and end is not None and steps is not None and \
+            m.get("walk_mode_final") != "safe" and all(
+                s.get("touchdown_s") is not None for s in steps
+                if s["planned_touchdown_s"] <= end - WALKING_MARGIN_S)
     elif criterion == "push_recovered":
         t = m.get("dcm_recovery_time_s")
         ok = ok and bool(m.get("dcm_recovered")) and t is not None and \

@@ -9,19 +9,19 @@
 # (0-40 N s) to within 10 N (1 N s).
 #
 # Each run ends at t = 18 s, two steps (7 s) after step 2's swing ends at
-# 11.5 s, rather than after the whole 35 s plan: the success criterion is
-# therefore not_fell (not fallen by 18 s, two steps after the push), not
-# walk_completed, which needs every planned step.  A push that ends the
-# walk early (the behaviour stops in its safe mode, standing) but does
-# not topple THOR counts as survived; runs.csv has steps_completed and
-# walk_mode_final (safe after a failed step) for telling the two apart.
+# 11.5 s, rather than after the whole 35 s plan, so walk_completed (every
+# planned step) cannot hold; the criterion is walking: not fallen, the
+# behaviour not in its safe mode (a failed step), and every step planned
+# to land more than 0.5 s before the end landed (here steps 0-3; step 4
+# is in its swing).  A push that makes THOR stop and stand counts as a
+# failure.
 # At most 8 runs per case, 24 cases (the zero push is one run for each
 # phase):
 #   thor-drake sweep diagrams/sweeps/walk_cement_swing_pushes.yaml \
 #       --out swing_pushes
 scenario: ../walk_cement.yaml
 duration_s: 18.0
-success: not_fell
+success: walking
 fixed:
   push.swing_step: 2
   push.duration_s: 0.1
