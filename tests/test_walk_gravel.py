@@ -126,14 +126,17 @@ def test_rigid_is_validated():
 @pytest.mark.slow
 def test_walk_gravel_walks_every_step():
     """Every step of the cement walk's plan on gravel without a fall,
-    the pelvis within 5 cm of the final stance and no touchdown detected
-    before the true contact.  Not all of tests/walk_checks.py holds on
-    gravel, so check_walk is not used: the DCM error is 3.7 cm RMS and
-    11.6 cm peak (bounds 2 and 6 cm) as the soles rock on the stones,
-    and 14 of the 5250 QP ticks fail (docs/walking.md).  Wall time:
-    8-9 min on a 2-core machine shared with other simulations (real-time
-    factor 0.075; 11 min beside another walk)."""
+    the pelvis within 5 cm of the final stance, no touchdown detected
+    before the true contact, no failed QP tick and the true DCM within
+    the cement walk's bounds (2 cm RMS, 6 cm peak; one run: 7.7 and
+    14.0 mm).  The touchdown latency bound of tests/walk_checks.py (60 ms)
+    does not hold: a sole meets the stones 6-7 mm above the cement the
+    plan expects, and one run gave 68 ms (docs/walking.md).  Wall time:
+    about 10 min on a 2-core machine (real-time factor 0.04-0.06)."""
     m = run(scenario=load_scenario(
         ROOT / "diagrams" / "walk_gravel.yaml")).metrics
     assert m["steps_planned"] == 9
     check_completed(m)
+    assert m["qp_failures"] == 0
+    assert m["dcm_error_rms_m"] < 0.02
+    assert m["dcm_error_max_m"] < 0.06
