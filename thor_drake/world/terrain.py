@@ -1223,7 +1223,7 @@ class _Builder:
         from pydrake.math import RigidTransform
 
         if not pits:
-            self.ground(color, as_box=True)
+            self.ground(color, welded=True)
             return
         e = GROUND_HALF_EXTENT
         lz = GROUND_BOX_SIZE[2]
@@ -1263,15 +1263,15 @@ class _Builder:
                      [f.size_xy[0], f.size_xy[1], h], f"pit_floor_{k}",
                      color)
 
-    def ground(self, color, X_WG=None, *, as_box=False):
+    def ground(self, color, X_WG=None, *, welded=False):
         """Ground whose surface is the xy plane of X_WG (default identity):
         a HalfSpace.
 
-        On the world body, unless ``as_box``.  Many anchored boxes
+        On the world body, unless ``welded``.  Many anchored boxes
         registered together with an anchored HalfSpace segfault Drake
         1.51.1 (FCL's anchored broadphase tree with an infinite AABB;
         reproduced with ~250 boxes), so terrains with extra fixed geometry
-        (``as_box``) put the HalfSpace on a body ``terrain_ground`` welded
+        (``welded``) put the HalfSpace on a body ``terrain_ground`` welded
         to the world: one dynamic geometry, out of the anchored tree, and
         filtered against the anchored terrain (the plant filters bodies
         welded together).  It used to be a 20 x 20 x 1 m box
@@ -1285,8 +1285,7 @@ class _Builder:
         from pydrake.multibody.tree import SpatialInertia
 
         X_WG = X_WG if X_WG is not None else RigidTransform()
-        body = None
-        if as_box:
+        if welded:
             body = self.plant.AddRigidBody(
                 GROUND_BODY, self.instance,
                 SpatialInertia.SolidBoxWithMass(1.0, 1.0, 1.0, 1.0))
@@ -1501,7 +1500,7 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         psi = math.radians(config.heading_deg)
         R_WD = slope_rotation(config)
         b.ground(_COLORS["Slope"], RigidTransform(R_WD, [0.0, 0.0, 0.0]),
-                 as_box=stiff_features)
+                 welded=stiff_features)
         t = math.tan(th)
         c, s = math.cos(psi), math.sin(psi)
         plane = lambda x, y: t * (x * c + y * s)  # noqa: E731
