@@ -184,6 +184,32 @@ def test_sideways_push_tips_the_torso_over():
     assert m["torso_tilt_max_rad"] > math.pi / 4
 
 
+def test_stop_after_fall_ends_a_fallen_run_early():
+    """With ``metrics.stop_after_fall_s`` the toppled stand ends that long
+    after the first 0.25 s check that sees it fallen, not at its
+    duration; the metrics still report the fall.  Unset (the default,
+    the test above), a fallen run goes to its end."""
+    push = ("push={body: torso, time_s: 1.1, duration_s: 0.2, "
+            "force_n: [0, 1500, 0]}")
+    m = _run(STAND, 6.0, [push, "metrics.stop_after_fall_s=0.3"]).metrics
+    assert m["fell"] is True and m["fell_reason"] == "torso_tilt"
+    assert m["stopped_after_fall"] is True
+    t_fall = m["fell_time_s"]
+    # The first check at or after the fall, plus the 0.3 s wait.
+    seen = 0.25 * math.ceil(t_fall / 0.25 - 1e-9)
+    assert seen + 0.3 - 1e-6 <= m["sim_time_s"] <= seen + 0.25 + 0.3 + 1e-6
+    assert m["sim_time_s"] < 6.0
+    with pytest.raises(ThorInputError, match="metrics.stop_after_fall_s"):
+        load_scenario(STAND, overrides=["metrics.stop_after_fall_s=-1"])
+
+
+def test_stop_after_fall_leaves_a_standing_run_alone():
+    m = _run(STAND, 1.6, ["metrics.stop_after_fall_s=0.0"]).metrics
+    assert m["fell"] is False
+    assert m["stopped_after_fall"] is False
+    assert m["sim_time_s"] == pytest.approx(1.6)
+
+
 @pytest.fixture(scope="module")
 def quiet_stand():
     return _run(STAND, 4.0)

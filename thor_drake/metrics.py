@@ -130,6 +130,54 @@ def detect_fall(t, *, non_foot, pelvis_height, torso_tilt, sole_contact,
     return float(t[first]), reason
 
 
+#: Simulated time between two checks of ``metrics.stop_after_fall_s`` (s).
+FALL_CHECK_PERIOD_S = 0.25
+
+
+def fallen_now(built, root_context) -> bool:
+    """Whether THOR's current plant state meets a lasting fall criterion:
+    the pelvis outside its height band above the terrain under it, or the
+    torso tilted past ``metrics.fall_torso_tilt_rad`` (the criteria of
+    :func:`detect_fall` that a fallen robot keeps meeting)."""
+    m = built.scenario.metrics
+    plant = built.info.plant
+    ctx = plant.GetMyContextFromRoot(root_context)
+    robot = built.info.robot_instance
+    p = plant.EvalBodyPoseInWorld(
+        ctx, plant.GetBodyByName(cv.PELVIS_BODY, robot)).translation()
+    height = p[2] - built.info.terrain.height_at(p[0], p[1])
+    z = plant.EvalBodyPoseInWorld(
+        ctx, plant.GetBodyByName(cv.TORSO_BODY, robot)).rotation().matrix()
+    tilt = math.acos(float(np.clip(z[2, 2], -1.0, 1.0)))
+    return bool(not m.fall_pelvis_height_min_m <= height
+                <= m.fall_pelvis_height_max_m
+                or tilt > m.fall_torso_tilt_rad)
+
+
+def advance(simulator, built, duration: float) -> bool:
+    """``simulator.AdvanceTo(duration)``, or to
+    ``metrics.stop_after_fall_s`` after the first check that finds THOR
+    fallen (:func:`fallen_now`, every :data:`FALL_CHECK_PERIOD_S`).
+    Returns whether the run stopped early."""
+    wait = built.scenario.metrics.stop_after_fall_s
+    if wait is None:
+        simulator.AdvanceTo(duration)
+        return False
+    context = simulator.get_context()
+    t = context.get_time()
+    while t < duration:
+        t = min(duration, t + FALL_CHECK_PERIOD_S)
+        simulator.AdvanceTo(t)
+        if fallen_now(built, context):
+            end = t + wait
+            if end < duration:
+                simulator.AdvanceTo(end)
+                return True
+            simulator.AdvanceTo(duration)
+            return False
+    return False
+
+
 # ---------------------------------------------------------------------------
 # The logged run
 # ---------------------------------------------------------------------------

@@ -14,7 +14,8 @@ from pydrake.systems.analysis import Simulator
 
 from thor_drake.builder import build_diagram, set_initial_conditions
 from thor_drake.io import check_outputs, write_atomic, write_json
-from thor_drake.metrics import GRAVITY, check_duration, compute_metrics
+from thor_drake.metrics import (GRAVITY, advance, check_duration,
+                                compute_metrics)
 from thor_drake.scenario import Scenario
 from thor_drake.station import quiet_drake_warnings
 
@@ -121,9 +122,10 @@ def run(*, scenario: Scenario, duration: float = None, record: str = None,
             set_visualizations_while_recording=True)
     simulator.Initialize()
     start = time.perf_counter()
-    simulator.AdvanceTo(duration)
+    stopped = advance(simulator, built, duration)
     wall = time.perf_counter() - start
     metrics = compute_metrics(built, context, wall)
+    metrics["stopped_after_fall"] = stopped
     if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()

@@ -352,6 +352,17 @@ class MetricsConfig:
             from this time on, the others (landing) the samples before
             (s).  A run must be longer than this by one sample period, or
             have duration 0 (build only: steady-state metrics null).
+        stop_after_fall_s: end the run this long (s) after THOR is seen
+            fallen, instead of at the end of its duration; null (the
+            default) runs the whole duration.  The check runs every
+            0.25 s of simulated time (``metrics.FALL_CHECK_PERIOD_S``) on
+            the plant state:
+            the pelvis height and torso tilt criteria above (a brief
+            non-foot contact, which a robot can recover from, does not
+            stop a run; the metrics still report it as a fall).  For
+            campaigns, where a fallen run's last seconds cost as much as a
+            walk and change no outcome (``stopped_after_fall`` in the
+            metrics).
     """
     fall_pelvis_height_min_m: float = 0.5
     fall_pelvis_height_max_m: float = 1.2
@@ -359,6 +370,7 @@ class MetricsConfig:
     fall_airborne_s: float = 0.2
     sample_period_s: float = 0.01
     settle_time_s: float = 1.0
+    stop_after_fall_s: Optional[float] = None
 
 
 @dc.dataclass
@@ -602,6 +614,8 @@ def _validate_metrics(m: MetricsConfig) -> None:
             and 0 < m.fall_torso_tilt_rad <= math.pi):
         raise ThorInputError("metrics.fall_torso_tilt_rad must be in "
                              f"(0, pi], got {m.fall_torso_tilt_rad!r}")
+    if m.stop_after_fall_s is not None:
+        _nonnegative("metrics.stop_after_fall_s", m.stop_after_fall_s)
     _positive("metrics.fall_airborne_s", m.fall_airborne_s)
     if m.fall_airborne_s < m.sample_period_s:
         raise ThorInputError(

@@ -13,6 +13,8 @@ scenario: ../stand_single.yaml
 duration_s: 8.0
 success: not_fell
 fixed:
+  # A fallen run ends 1 s after the fall is seen: its outcome is known.
+  metrics.stop_after_fall_s: 1.0
   push.time_s: 5.0
   push.duration_s: 0.1
 bisect:

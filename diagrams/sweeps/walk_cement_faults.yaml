@@ -16,6 +16,9 @@
 #   thor-drake sweep diagrams/sweeps/walk_cement_faults.yaml --out faults
 scenario: ../walk_cement.yaml
 success: walk_completed
+fixed:
+  # A fallen run ends 1 s after the fall is seen: its outcome is known.
+  metrics.stop_after_fall_s: 1.0
 axes:
   sensors.ahrs_orientation_noise_rad: [0.0, 0.0087, 0.0174, 0.0348]
   controller.model_error.mass_fraction: [0.0, 0.1]

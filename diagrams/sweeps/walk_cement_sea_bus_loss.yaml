@@ -10,6 +10,9 @@
 #       --out bus_loss
 scenario: ../walk_cement_sea.yaml
 success: walk_completed
+fixed:
+  # A fallen run ends 1 s after the fall is seen: its outcome is known.
+  metrics.stop_after_fall_s: 1.0
 axes:
   actuation.bus.drop_probability: [0.0, 0.05, 0.1, 0.2]
 random:

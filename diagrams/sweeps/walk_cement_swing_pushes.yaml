@@ -23,6 +23,8 @@ scenario: ../walk_cement.yaml
 duration_s: 18.0
 success: walking
 fixed:
+  # A fallen run ends 1 s after the fall is seen: its outcome is known.
+  metrics.stop_after_fall_s: 1.0
   push.swing_step: 2
   push.duration_s: 0.1
 axes:

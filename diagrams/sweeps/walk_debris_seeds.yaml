@@ -6,6 +6,9 @@
 #   thor-drake sweep diagrams/sweeps/walk_debris_seeds.yaml --out debris
 scenario: ../walk_debris.yaml
 success: walk_completed
+fixed:
+  # A fallen run ends 1 s after the fall is seen: its outcome is known.
+  metrics.stop_after_fall_s: 1.0
 random:
   seed: 4
   count: 20

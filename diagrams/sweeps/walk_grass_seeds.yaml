@@ -7,6 +7,9 @@
 #   thor-drake sweep diagrams/sweeps/walk_grass_seeds.yaml --out grass
 scenario: ../walk_grass.yaml
 success: walk_completed
+fixed:
+  # A fallen run ends 1 s after the fall is seen: its outcome is known.
+  metrics.stop_after_fall_s: 1.0
 random:
   seed: 5
   count: 20
