@@ -277,26 +277,37 @@ def test_cinder_block_tops_at_configured_heights():
         assert rig.info.height_at(*xy) == pytest.approx(h)
 
 
-def test_ground_beside_fixed_geometry_is_a_welded_halfspace():
-    """With a few hundred anchored stones (which beside an anchored
-    HalfSpace segfault Drake 1.51.1) the ground is a HalfSpace on the
-    welded ``terrain_ground`` body, not a finite box: a ball dropped 12 m
-    out, past the old 20 x 20 m box's edge, rests on it at r, and one on
-    the bed rests on a stone, above r."""
-    from pydrake.geometry import HalfSpace
+def _terrain_shapes(rig):
+    """The shapes of the terrain's proximity geometries."""
+    inspector = rig.scene_graph.model_inspector()
+    from pydrake.geometry import Role
+
+    return [inspector.GetShape(g) for g in inspector.GetAllGeometryIds(
+        Role.kProximity) if inspector.GetName(g).split("::")[-1]
+        .startswith(mut.GEOMETRY_PREFIX)]
+
+
+def test_ground_beside_fixed_geometry_is_a_box_not_a_halfspace():
+    """A HalfSpace in a broadphase tree with other geometry crashes Drake
+    1.51.1 at random (its infinite bounding box; see
+    ``_Builder.ground``), so beside fixed stones the ground is the 20 m
+    box: no HalfSpace among the terrain's geometries, a ball dropped 3 m
+    out rests on the box at r and one on the bed rests on a stone, above
+    r.  Plain cement keeps its single HalfSpace."""
+    from pydrake.geometry import Box, HalfSpace
 
     cfg = mut.Gravel(center_xy=[0.0, 0.0], size_xy=[1.0, 1.0],
                      num_pieces=300)
-    zs, rig = _drop_balls(cfg, [(12.0, 0.0), (0.0, 0.0)])
+    zs, rig = _drop_balls(cfg, [(3.0, 0.0), (0.0, 0.0)])
     assert zs[0] == pytest.approx(0.05, abs=1e-3)
     assert zs[1] > 0.05 + 2e-3
-    plant = rig.plant
-    body = plant.GetBodyByName(mut.GROUND_BODY)
-    inspector = rig.scene_graph.model_inspector()
-    (gid,) = plant.GetCollisionGeometriesForBody(body)
-    assert isinstance(inspector.GetShape(gid), HalfSpace)
-    assert body.index() in [b.index() for b in
-                            plant.GetBodiesWeldedTo(plant.world_body())]
+    shapes = _terrain_shapes(rig)
+    assert len(shapes) > 300 - 50      # the kept stones and the ground
+    assert not any(isinstance(x, HalfSpace) for x in shapes)
+    assert all(isinstance(x, Box) for x in shapes)
+    _, plain = _drop_balls(mut.Cement(), [(0.0, 0.0)])
+    (only,) = _terrain_shapes(plain)
+    assert isinstance(only, HalfSpace)
 
 
 def test_steps_tops_at_configured_heights():

@@ -73,8 +73,9 @@ BALANCE_BOARD_JOINT = "balance_board_hinge"
 GROUND_VISUAL_HALF_EXTENT = 10.0
 #: Thickness [m] of that visual box (its top face is the ground surface).
 GROUND_VISUAL_THICKNESS = 0.02
-#: Size [m] of the box ground around pits (cut into cells around each pit);
-#: the other grounds are HalfSpaces.
+#: Size [m] of the box ground of terrains with fixed geometry (Gravel,
+#: CinderBlocks, Steps, and any terrain with a plate, a pit or fixed debris;
+#: cut into cells around each pit); the other grounds are HalfSpaces.
 GROUND_BOX_SIZE = (20.0, 20.0, 1.0)
 
 
@@ -867,9 +868,6 @@ MAX_TERRAIN_ITEMS = 100
 MAX_FREE_PIECES = 40
 #: Most features on one terrain (each pit adds ground boxes).
 MAX_FEATURES = 20
-#: Body carrying the HalfSpace of terrains with extra fixed geometry
-#: (welded to the world; :meth:`_Builder.ground`).
-GROUND_BODY = "terrain_ground"
 #: Half-extent [m] of the flat grounds built of boxes (GROUND_BOX_SIZE).
 GROUND_HALF_EXTENT = 0.5 * GROUND_BOX_SIZE[0]
 #: Deepest pit [m]: the ground boxes are GROUND_BOX_SIZE[2] thick.
@@ -1223,7 +1221,7 @@ class _Builder:
         from pydrake.math import RigidTransform
 
         if not pits:
-            self.ground(color, welded=True)
+            self.ground(color, as_box=True)
             return
         e = GROUND_HALF_EXTENT
         lz = GROUND_BOX_SIZE[2]
@@ -1263,37 +1261,33 @@ class _Builder:
                      [f.size_xy[0], f.size_xy[1], h], f"pit_floor_{k}",
                      color)
 
-    def ground(self, color, X_WG=None, *, welded=False):
-        """Ground whose surface is the xy plane of X_WG (default identity):
-        a HalfSpace.
+    def ground(self, color, X_WG=None, *, as_box=False):
+        """Ground whose surface is the xy plane of X_WG (default identity).
 
-        On the world body, unless ``welded``.  Many anchored boxes
-        registered together with an anchored HalfSpace segfault Drake
-        1.51.1 (FCL's anchored broadphase tree with an infinite AABB;
-        reproduced with ~250 boxes), so terrains with extra fixed geometry
-        (``welded``) put the HalfSpace on a body ``terrain_ground`` welded
-        to the world: one dynamic geometry, out of the anchored tree, and
-        filtered against the anchored terrain (the plant filters bodies
-        welded together).  It used to be a 20 x 20 x 1 m box
-        (GROUND_BOX_SIZE): the same surface, but a compliant sole pad on
-        a box costs 2x its cost on a HalfSpace (Drake's soft-volume /
-        rigid-half-space contact is a special case), measured on the
-        standing plant (4.44 s against 2.63 s for 3 s).
+        A HalfSpace on the world body, unless ``as_box``: then a box
+        GROUND_BOX_SIZE (top face on the surface).  Terrains with other
+        fixed geometry (stones, blocks, plates) use the box.  A HalfSpace
+        in the same broadphase tree as other geometry crashes Drake 1.51.1
+        at random (most likely because FCL builds its trees by sorting
+        bounding-box centres, and the HalfSpace's infinite box has none).  Anchored next
+        to a few hundred boxes it segfaulted in RegisterCollisionGeometry.
+        On a welded body (a dynamic geometry, in the tree with the robot's)
+        it segfaulted in 4 of 6 runs of the ``walk_gravel.yaml`` smoke test
+        while SceneGraph copied its geometry state (``SetRandomContext``),
+        and passed the other runs: which runs crash depends on memory
+        layout.  The box costs more per step under a compliant sole pad
+        (docs/terrain.md).
         """
         from pydrake.geometry import Box, HalfSpace
         from pydrake.math import RigidTransform
-        from pydrake.multibody.tree import SpatialInertia
 
         X_WG = X_WG if X_WG is not None else RigidTransform()
-        if welded:
-            body = self.plant.AddRigidBody(
-                GROUND_BODY, self.instance,
-                SpatialInertia.SolidBoxWithMass(1.0, 1.0, 1.0, 1.0))
-            self.plant.WeldFrames(self.plant.world_frame(),
-                                  body.body_frame(), X_WG)
-            self.collision(RigidTransform(), HalfSpace(), "ground", body)
-        else:
-            self.collision(X_WG, HalfSpace(), "ground")
+        if as_box:
+            lz = GROUND_BOX_SIZE[2]
+            X_WB = X_WG @ RigidTransform([0.0, 0.0, -0.5 * lz])
+            self.box(X_WB, GROUND_BOX_SIZE, "ground", color)
+            return
+        self.collision(X_WG, HalfSpace(), "ground")
         e = GROUND_VISUAL_HALF_EXTENT
         t = GROUND_VISUAL_THICKNESS
         X_GV = RigidTransform([0.0, 0.0, -0.5 * t])
@@ -1500,7 +1494,7 @@ def add_terrain(plant, scene_graph, config, *, random_seed: int = 0,
         psi = math.radians(config.heading_deg)
         R_WD = slope_rotation(config)
         b.ground(_COLORS["Slope"], RigidTransform(R_WD, [0.0, 0.0, 0.0]),
-                 welded=stiff_features)
+                 as_box=stiff_features)
         t = math.tan(th)
         c, s = math.cos(psi), math.sin(psi)
         plane = lambda x, y: t * (x * c + y * s)  # noqa: E731
