@@ -12,6 +12,7 @@ file each, so that the suite's workers share them out).
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from thor_drake.cli import main
@@ -23,10 +24,15 @@ ROOT = Path(__file__).resolve().parent.parent
 WALK = ROOT / "diagrams" / "walk_cement.yaml"
 
 
+@pytest.fixture(scope="module")
+def cement_walk():
+    return run(scenario=load_scenario(WALK)).metrics
+
+
 @pytest.mark.slow
-def test_walk_cement_walks_every_step():
+def test_walk_cement_walks_every_step(cement_walk):
     """walk_cement.yaml: the hardware gait, nine steps on cement."""
-    m = run(scenario=load_scenario(WALK)).metrics
+    m = cement_walk
     check_walk(m)
     assert m["steps_planned"] == 9
     assert m["distance_m"] == pytest.approx(1.4, abs=0.05)
@@ -37,6 +43,57 @@ def test_walk_cement_walks_every_step():
     # No leg joint within 3 deg of its hard stop (the closing swing's
     # lower apex, diagrams/plans/walk_cement.yaml).
     assert m["leg_joint_limit_margin_min_deg"] > 3.0
+
+
+@pytest.mark.slow
+def test_step_adjustment_leaves_the_unpushed_walk_alone(cement_walk):
+    """With ``step_adjustment: true`` and no push the DCM never leaves the
+    reference by the 3 cm threshold, so no foothold moves, no double
+    support is cut, and the first three steps land when and where the
+    walk without it lands them (12 s of the same scenario)."""
+    s = load_scenario(WALK, overrides=[
+        "controller.behavior.step_adjustment=true"])
+    m = run(scenario=s, duration=12.0).metrics
+    assert m["step_adjustments"] == 0
+    assert not any("adjust" in e or "cut" in e for _, e in m["walk_events"])
+    assert len(m["steps"]) == 3
+    for a, b in zip(m["steps"], cement_walk["steps"]):
+        assert a["adjusted_foothold"] is None and a["adjustments"] == []
+        assert a["touchdown_s"] == b["touchdown_s"]
+        assert a["foothold"] == pytest.approx(b["foothold"], abs=1e-9)
+
+
+@pytest.mark.slow
+def test_step_adjustment_moves_the_pushed_step_and_lands_it_there():
+    """18 N s forward on the back at 45 % of step 2's swing (which THOR
+    does not survive either way, docs/walking.md): the adjustment moves
+    that foothold forward, shortens the swing, and the foot lands within
+    2 cm of the adjusted foothold, no later than the adjusted time."""
+    s = load_scenario(WALK, overrides=[
+        "controller.behavior.step_adjustment=true", "push.swing_step=2",
+        "push.swing_fraction=0.45", "push.duration_s=0.1",
+        "push.force_n=[180.0, 0.0, 0.0]", "metrics.stop_after_fall_s=0.5"])
+    m = run(scenario=s, duration=11.5).metrics
+    e = m["steps"][2]
+    assert m["step_adjustments"] >= 1
+    moves = [a for a in e["adjustments"] if "failed" not in a]
+    assert moves and moves[0]["foothold_move_m"][0] > 0.1
+    assert moves[0]["swing_left_s"] < moves[0]["planned_swing_left_s"]
+    planned = e["planned_touchdown_s"]
+    assert e["touchdown_s"] is not None
+    assert e["touchdown_s"] <= planned + 0.1
+    assert e["touchdown_s"] < cement_walk_step_2_touchdown() - 0.5
+    d = np.subtract(e["foothold"][0:2], e["adjusted_foothold"][0:2])
+    assert float(np.linalg.norm(d)) < 0.02
+
+
+def cement_walk_step_2_touchdown():
+    """Step 2's planned touchdown in walk_cement.yaml's nominal schedule."""
+    from thor_drake.control.step import load_walk_plan, planned_swing
+
+    s = load_scenario(WALK)
+    w = s.controller.behavior
+    return planned_swing(w, load_walk_plan(w), 2)[1]
 
 
 def test_rejected_plan_fails_before_the_simulation(tmp_path, capsys):

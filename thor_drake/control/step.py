@@ -64,6 +64,10 @@ from pydrake.systems.framework import LeafSystem
 from thor_drake import conventions as cv
 from thor_drake import model
 from thor_drake.control import tasks
+from thor_drake.control.step_adjustment import (StepLimits, retarget,
+                                                sole_corners,
+                                                solve_adjustment,
+                                                support_margin)
 from thor_drake.control.swing import (SwingTrajectory, TouchdownDetector,
                                       _quintic)
 from thor_drake.errors import ThorInputError
@@ -187,6 +191,36 @@ class Walk:
         toe_off_level_fraction: ... then back to level by this fraction
             of the swing: 0.8, the end of the swing's horizontal window
             (``swing_xy_fraction``), so the foot lands flat.
+        step_adjustment: when the estimated DCM leaves the reference by
+            more than ``step_adjustment_threshold_m`` in single support,
+            move the swing's foothold and shorten its remaining swing by
+            the DCM-offset step-timing QP of
+            :mod:`~thor_drake.control.step_adjustment` (Khadiv et al.
+            2016): the swing retargets from its current reference, the DCM
+            reference becomes the DCM's own evolution about the stance VRP
+            towards the new touchdown, and the steps after it move by the
+            same offset.  Off by default (the dissertation has none).
+        step_adjustment_threshold_m: horizontal DCM error (estimate less
+            reference) that triggers an adjustment (m).  0.03: 3.5 times
+            the largest error of the unpushed cement walk (8.5 mm), and
+            within the 3-5 cm a stance sole's CoP can absorb sideways.
+        step_adjustment_min_swing_s: the shortest time an adjustment may
+            leave to the touchdown (s); no adjustment once less than this
+            remains.  0.4: the swing foot's move to a new foothold.
+        step_adjustment_max_forward_m, step_adjustment_max_backward_m:
+            the adjusted foothold's range ahead of (behind) the stance
+            sole, along it (m).
+        step_adjustment_min_width_m, step_adjustment_max_width_m: its
+            distance to its own side of the stance sole (m); 0.16 leaves
+            2 cm between the 0.14 m wide soles, so the legs never cross.
+        step_adjustment_max_m: the most a foothold moves from the planned
+            one along each axis (m): the ground around each planned
+            foothold is taken to be level at its height this far out.
+        step_adjustment_double_support_s: after a touchdown with the
+            estimated DCM outside the support polygon of both soles by
+            more than the threshold (no double support can stop it), the
+            next step's double support is cut to this (s), so it lifts off
+            at once; 0.2 leaves the unloading ramp most of its time.
     """
     plan: str = ""
     start_time_s: float = 1.0
@@ -215,6 +249,25 @@ class Walk:
     toe_off_pivot_s: float = 0.4
     toe_off_swing_peak_fraction: float = 0.3
     toe_off_level_fraction: float = 0.8
+    step_adjustment: bool = False
+    step_adjustment_threshold_m: float = 0.03
+    step_adjustment_min_swing_s: float = 0.4
+    step_adjustment_max_forward_m: float = 0.45
+    step_adjustment_max_backward_m: float = 0.30
+    step_adjustment_min_width_m: float = 0.16
+    step_adjustment_max_width_m: float = 0.45
+    step_adjustment_max_m: float = 0.30
+    step_adjustment_double_support_s: float = 0.2
+
+
+def step_limits(w: Walk):
+    """The :class:`~thor_drake.control.step_adjustment.StepLimits` of
+    ``w``."""
+    return StepLimits(max_forward_m=w.step_adjustment_max_forward_m,
+                      max_backward_m=w.step_adjustment_max_backward_m,
+                      min_width_m=w.step_adjustment_min_width_m,
+                      max_width_m=w.step_adjustment_max_width_m,
+                      max_m=w.step_adjustment_max_m)
 
 
 def validate_walk(w: Walk) -> Walk:
@@ -272,6 +325,21 @@ def validate_walk(w: Walk) -> Walk:
         bad("toe_off_level_fraction",
             "in [toe_off_swing_peak_fraction + 0.05, 1]",
             w.toe_off_level_fraction)
+    for key in ("step_adjustment_threshold_m", "step_adjustment_min_swing_s",
+                "step_adjustment_max_forward_m",
+                "step_adjustment_max_width_m", "step_adjustment_max_m"):
+        v = getattr(w, key)
+        if not (math.isfinite(v) and v > 0):
+            bad(key, "> 0", v)
+    for key in ("step_adjustment_max_backward_m",
+                "step_adjustment_min_width_m",
+                "step_adjustment_double_support_s"):
+        v = getattr(w, key)
+        if not (math.isfinite(v) and v >= 0):
+            bad(key, ">= 0", v)
+    if not w.step_adjustment_max_width_m > w.step_adjustment_min_width_m:
+        bad("step_adjustment_max_width_m", "> step_adjustment_min_width_m",
+            w.step_adjustment_max_width_m)
     if w.preview_steps < 0:
         bad("preview_steps", ">= 0", w.preview_steps)
     load_walk_plan(w)      # a missing or invalid plan file fails here
@@ -336,12 +404,16 @@ def transform_plan(plan: FootstepPlan, xy, yaw, ground) -> FootstepPlan:
 
 
 def sub_plan(plan: FootstepPlan, first: int, feet, count: int = 0,
-             extend_s: float = 0.0) -> FootstepPlan:
+             extend_s: float = 0.0,
+             double_support_s: float = None) -> FootstepPlan:
     """Steps ``first`` .. (``first + count``, or the end) of ``plan`` from
     the stance ``feet`` (2 x [x, y, z, yaw], left, right), re-timed so that
     step ``first`` starts at 0 (gaps between steps are kept).  ``extend_s``
     > 0 lengthens step ``first``'s double support (and so the step) by
-    that much and delays the later steps by the same."""
+    that much and delays the later steps by the same.
+    ``double_support_s``: step ``first``'s double support instead of the
+    plan's, if shorter (its swing is kept; the later steps come as much
+    sooner)."""
     steps = plan.steps[first:]
     if count > 0:
         steps = steps[:count]
@@ -351,6 +423,14 @@ def sub_plan(plan: FootstepPlan, first: int, feet, count: int = 0,
     new = tuple(dc.replace(s, start_s=s.start_s - t_shift
                            + (ext if i else 0.0))
                 for i, s in enumerate(steps))
+    if double_support_s is not None and ext == 0.0:
+        cut = new[0].double_support_s - max(float(double_support_s), 0.0)
+        if cut > 0.0:
+            s0 = new[0]
+            new = (dc.replace(s0, duration_s=s0.duration_s - cut,
+                              double_support_s=s0.double_support_s - cut),
+                   ) + tuple(dc.replace(s, start_s=s.start_s - cut)
+                             for s in new[1:])
     if ext > 0.0:
         s0 = new[0]
         new = (dc.replace(s0, duration_s=s0.duration_s + ext,
@@ -418,6 +498,14 @@ class WalkState:
         self.toe_t = 0.0
         self.toe_log = None
         self.swing_pitch = None    # (pitch, rate) at lift-off, or None
+        # Step adjustment: the offset of the plan's footholds from the
+        # step being swung on (x, y, world), the DCM reference after an
+        # adjustment in this swing (t_a, xi_a, u0, omega), the plan's
+        # touchdown DCM offset of this step, and this step's adjustments.
+        self.shift = np.zeros(2)
+        self.ballistic = None
+        self.b_nom = None
+        self.adjustments = ()
 
     def __deepcopy__(self, memo):
         new = copy.copy(self)
@@ -567,7 +655,8 @@ class StepBehavior(LeafSystem):
 
     # -- the state machine ------------------------------------------------
     def _replan(self, st: WalkState, t: float, x,
-                extend_s: float = 0.0, stance: int = -1) -> None:
+                extend_s: float = 0.0, stance: int = -1,
+                double_support_s: float = None) -> None:
         """A new DCM plan from the estimated DCM over the coming steps
         (the first double support ``extend_s`` longer).  ``stance`` >= 0:
         a touchdown after that foot's single support, so the eCMP plan
@@ -580,8 +669,9 @@ class StepBehavior(LeafSystem):
         if stance >= 0 and self._cfg.replan_from_stance_ecmp:
             e0 = foot_point(st.feet[stance],
                             self._planner.toe_off_offset_m)
-        st.sub = sub_plan(self.plan, st.step, st.feet,
-                          self._cfg.preview_steps, extend_s)
+        st.sub = sub_plan(self._plan_of(st), st.step, st.feet,
+                          self._cfg.preview_steps, extend_s,
+                          double_support_s)
         om = self._omega_at(st, t)
         xi = com + comd / om
         try:
@@ -595,6 +685,78 @@ class StepBehavior(LeafSystem):
             return
         st.t0 = t
         st.replans += 1
+
+    def _plan_of(self, st: WalkState) -> FootstepPlan:
+        """The plan with the step adjustments so far: every foothold moved
+        by ``st.shift`` (only the steps from ``st.step`` on are used)."""
+        if not np.any(st.shift):
+            return self.plan
+        d = np.array([st.shift[0], st.shift[1], 0.0, 0.0])
+        return dc.replace(self.plan, steps=tuple(
+            dc.replace(s, pose=np.asarray(s.pose, float) + d)
+            for s in self.plan.steps))
+
+    def _adjust(self, st: WalkState, t: float, x) -> None:
+        """Step adjustment in single support (``Walk.step_adjustment``):
+        when the estimated DCM is more than the threshold from the
+        reference and enough of the swing is left, solve the step-timing
+        QP from the DCM now and retarget the swing."""
+        cfg, sw, k = self._cfg, st.swing, st.swing_foot
+        if sw.t1 - t < cfg.step_adjustment_min_swing_s:
+            return
+        ref = self._dcm_ref(st, t)[0]
+        com, comd, _ = self._estimate(x)
+        om = self._omega_at(st, t)
+        xi = (com + comd / om)[0:2]
+        err = xi - ref[0:2]
+        if float(np.linalg.norm(err)) < cfg.step_adjustment_threshold_m:
+            return
+        if st.b_nom is None:
+            # The plan's DCM offset from the foothold at its touchdown.
+            s0 = st.sub.steps[0]
+            dcm_td = st.traj.sample(s0.start_s + s0.duration_s)["dcm"]
+            st.b_nom = np.asarray(dcm_td[0:2] - sw.p1[0:2], float)
+        u0 = self._ecmp_ref(st, t)[0:2]
+        stance = st.feet[1 - k]
+        try:
+            adj = solve_adjustment(
+                xi=xi, u0=u0, u_nom=sw.p1[0:2], b_nom=st.b_nom, omega=om,
+                T_nom=sw.t1 - t, T_min=cfg.step_adjustment_min_swing_s,
+                stance_xy=stance[0:2], stance_yaw=stance[3],
+                swing_left=(k == 0), limits=step_limits(cfg))
+        except ValueError as e:
+            if not any(a.get("failed") for a in st.adjustments):
+                st.adjustments = st.adjustments + ({
+                    "time_s": float(t), "failed": str(e)},)
+                st.events = st.events + ((t, f"step {st.step}: no step "
+                                          f"adjustment ({e})"),)
+            return
+        move = adj.u - sw.p1[0:2]
+        p1 = np.array([adj.u[0], adj.u[1], sw.p1[2]])
+        st.swing = retarget(sw, t, p1, sw.yaw1, t + adj.T)
+        st.ballistic = (t, xi.copy(), np.asarray(u0, float).copy(), om)
+        st.shift = st.shift + move
+        st.adjustments = st.adjustments + ({
+            "time_s": float(t),
+            "reason": f"DCM error {np.linalg.norm(err):.3f} m",
+            "dcm_error_m": [float(v) for v in err],
+            "foothold_move_m": [float(v) for v in move],
+            "swing_left_s": float(adj.T),
+            "planned_swing_left_s": float(sw.t1 - t),
+            "touchdown_dcm_offset_m": [float(v) for v in adj.b]},)
+        st.events = st.events + ((t, f"step {st.step}: foothold moved by "
+                                  f"{np.round(move, 3).tolist()} m, "
+                                  f"touchdown in {adj.T:.2f} s"),)
+
+    def _uncapturable(self, st: WalkState, x) -> bool:
+        """The estimated DCM is outside the support polygon of both soles
+        by more than ``step_adjustment_threshold_m``."""
+        com, comd, _ = self._estimate(x)
+        xi = com + comd / self._omega0
+        corners = sole_corners(st.feet, SOLE_HEEL_X_M, SOLE_TOE_X_M,
+                               SOLE_HALF_WIDTH_M)
+        return support_margin(xi[0:2], corners) < \
+            -self._cfg.step_adjustment_threshold_m
 
     def _omega_at(self, st, t):
         if st.traj is None:
@@ -647,6 +809,8 @@ class StepBehavior(LeafSystem):
                     st.base_n = n + 1
             st.td_count, hit = self._detector.step(
                 st.td_count, wrench, frac, st.base)
+            if not hit and cfg.step_adjustment:
+                self._adjust(st, t, x)
             if hit:
                 self._touchdown(st, t, x)
             elif t > sw.t_limit:
@@ -695,7 +859,7 @@ class StepBehavior(LeafSystem):
                 st.toe_log = dict(st.toe_log, held_s=float(t))
 
     def _lift_off(self, st, t, x=None):
-        step = self.plan.steps[st.step]
+        step = self._plan_of(st).steps[st.step]
         k = cv.FEET.index(step.foot)
         s0 = st.sub.steps[0]
         t1 = st.t0 + s0.start_s + s0.duration_s
@@ -734,6 +898,15 @@ class StepBehavior(LeafSystem):
              "touchdown_s": None if landed is None else float(t),
              "planned_foothold": [float(v) for v in step.pose],
              "kind": kind, "toe_off": st.toe_log}
+        if self._cfg.step_adjustment:
+            # The foothold aimed at (the plan's, moved by the adjustments
+            # of this step and the earlier ones), and this step's
+            # adjustments with their reasons.
+            e["adjusted_foothold"] = (
+                [float(v) for v in st.swing.p1[0:2]] + [float(step.pose[2]),
+                                                        float(step.pose[3])]
+                if st.adjustments or np.any(st.shift) else None)
+            e["adjustments"] = list(st.adjustments)
         if landed is not None:
             e["foothold"] = [float(v) for v in landed]
             e["foothold_error_m"] = float(np.linalg.norm(
@@ -750,6 +923,9 @@ class StepBehavior(LeafSystem):
         st.log = st.log + (self._log_entry(st, t, landed, kind),)
         st.toe_log = None
         st.swing_pitch = None
+        st.ballistic = None
+        st.b_nom = None
+        st.adjustments = ()
         st.feet[k] = landed
         st.t_land, st.land_foot = t, k
         st.step += 1
@@ -758,7 +934,16 @@ class StepBehavior(LeafSystem):
         if st.step < len(self.plan.steps):
             st.mode = "double"
             early = -dt if self._cfg.early_touchdown_keeps_schedule else 0.0
-            self._replan(st, t, x, early, stance=1 - k)
+            ds = None
+            if self._cfg.step_adjustment and self._uncapturable(st, x):
+                # The DCM is outside the new stance: no double support can
+                # stop it, so the next step lifts off at once.
+                early, ds = 0.0, self._cfg.step_adjustment_double_support_s
+                st.events = st.events + ((t, f"step {st.step}: DCM outside "
+                                          "the stance, double support "
+                                          f"cut to {ds:g} s"),)
+            self._replan(st, t, x, early, stance=1 - k,
+                         double_support_s=ds)
         else:
             dcm0 = self._dcm_ref(st, t)[0]
             c = stance_center(st.feet[0], st.feet[1])
@@ -790,6 +975,18 @@ class StepBehavior(LeafSystem):
                 tau, frozen = t_end, True
         r = st.traj.sample(tau)
         v = np.zeros(3) if frozen else r["dcm_dot"]
+        if st.mode == "single" and st.ballistic is not None:
+            # After a step adjustment: the DCM's own evolution about the
+            # stance VRP u0 (eq. 4.6, omega constant) towards the new
+            # touchdown, held there if the foot lands late; the vertical
+            # from the plan.
+            t_a, xi_a, u0, om = st.ballistic
+            te = min(t, st.swing.t1)
+            h = u0 + (xi_a - u0) * math.exp(om * (te - t_a))
+            hd = om * (h - u0) if t <= st.swing.t1 else np.zeros(2)
+            return (np.array([h[0], h[1], r["dcm"][2]]),
+                    np.array([hd[0], hd[1], v[2]]), r["omega"],
+                    0.0 if frozen else r["omega_dot"])
         return r["dcm"], v, r["omega"], 0.0 if frozen else r["omega_dot"]
 
     def _ecmp_ref(self, st: WalkState, t: float):
@@ -801,7 +998,10 @@ class StepBehavior(LeafSystem):
         if st.mode == "single":
             s0 = st.sub.steps[0]
             tau = min(tau, s0.start_s + s0.duration_s)
-        return st.traj.sample(tau)["ecmp"]
+        e = st.traj.sample(tau)["ecmp"]
+        if st.mode == "single" and st.ballistic is not None:
+            return np.array([st.ballistic[2][0], st.ballistic[2][1], e[2]])
+        return e
 
     def _vrp_ref(self, st: WalkState, t: float):
         """The plan's VRP at t (the eCMP's time, Fig. 4.8); off the plan
@@ -814,7 +1014,10 @@ class StepBehavior(LeafSystem):
         if st.mode == "single":
             s0 = st.sub.steps[0]
             tau = min(tau, s0.start_s + s0.duration_s)
-        return st.traj.sample(tau)["vrp"]
+        r = st.traj.sample(tau)["vrp"]
+        if st.mode == "single" and st.ballistic is not None:
+            return np.array([st.ballistic[2][0], st.ballistic[2][1], r[2]])
+        return r
 
     def support(self, st: WalkState, t: float) -> np.ndarray:
         w = np.ones(2)

@@ -53,6 +53,11 @@ toe_offs                    --    double supports whose trailing foot
                                   pivoted onto its toe (the reactive
                                   toe-off, Sec. 3.5.2); per step its time
                                   and trigger in ``steps``
+step_adjustments            --    steps whose foothold the step
+                                  adjustment moved (``step_adjustment``);
+                                  per step the foothold aimed at
+                                  (``adjusted_foothold``) and each
+                                  adjustment with its reason in ``steps``
 steps                       --    per step: planned and actual touchdown
                                   times, foothold, foothold error, true
                                   contact time, detection latency, kind
@@ -307,6 +312,9 @@ def walk_metrics(r) -> dict:
     out["leg_joint_limit_margin_min_deg"] = margin
     out["leg_joint_limit_margin_joint"] = joint
     out["toe_offs"] = sum(1 for e in steps if e.get("toe_off") is not None)
+    out["step_adjustments"] = sum(
+        1 for e in steps if any("failed" not in a
+                                for a in e.get("adjustments") or ()))
     out["steps"] = steps
     return out
 

@@ -1,0 +1,173 @@
+"""The step-adjustment QP and the retargeted swing
+(thor_drake/control/step_adjustment.py), without a simulation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from thor_drake.control import step_adjustment as mut
+from thor_drake.control.swing import SwingTrajectory
+
+OMEGA = math.sqrt(9.81 / 0.80)
+U0 = np.array([0.35, -0.095])          # the right (stance) sole's VRP
+U_NOM = np.array([0.525, 0.095])       # the planned left foothold
+B_NOM = np.array([-0.05, -0.06])       # the plan's touchdown DCM offset
+
+
+def _on_plan_dcm(T):
+    """The DCM now that reaches U_NOM + B_NOM in T with the VRP at U0."""
+    return U0 + (U_NOM + B_NOM - U0) * math.exp(-OMEGA * T)
+
+
+def _solve(xi, T=1.0, **kw):
+    args = dict(xi=xi, u0=U0, u_nom=U_NOM, b_nom=B_NOM, omega=OMEGA,
+                T_nom=T, T_min=0.4, stance_xy=U0, stance_yaw=0.0,
+                swing_left=True)
+    args.update(kw)
+    return mut.solve_adjustment(**args)
+
+
+def test_a_dcm_on_the_plan_keeps_the_planned_step():
+    a = _solve(_on_plan_dcm(1.0))
+    assert a.u == pytest.approx(U_NOM, abs=1e-6)
+    assert a.T == pytest.approx(1.0, abs=1e-6)
+    assert a.b == pytest.approx(B_NOM, abs=1e-6)
+
+
+@pytest.mark.parametrize("push", [[0.03, 0.0], [-0.03, 0.0], [0.0, 0.02],
+                                  [0.02, 0.02]])
+def test_the_solution_lands_the_predicted_dcm_on_the_new_offset(push):
+    """u + b is the DCM predicted at the new touchdown (the equality), the
+    foothold moves with the push, and the swing is never longer than
+    planned nor shorter than T_min."""
+    xi = _on_plan_dcm(1.0) + np.array(push)
+    a = _solve(xi)
+    xi_td = mut.predicted_touchdown_dcm(xi, U0, OMEGA, a.T)
+    assert a.u + a.b == pytest.approx(xi_td, abs=1e-6)
+    assert 0.4 - 1e-9 <= a.T <= 1.0 + 1e-9
+    move = a.u - U_NOM
+    assert float(move @ np.array(push)) > 0.0
+
+
+def test_a_large_push_shortens_the_swing_and_meets_the_limits():
+    """5 cm forward with 1 s to go would carry the DCM 1.6 m past the
+    plan: the QP takes the swing short and the foothold to the forward
+    limit (0.45 m ahead of the stance sole, 0.30 m from the plan)."""
+    a = _solve(_on_plan_dcm(1.0) + np.array([0.05, 0.0]))
+    assert a.T < 0.7
+    lim = mut.StepLimits()
+    assert a.u[0] == pytest.approx(min(U0[0] + lim.max_forward_m,
+                                       U_NOM[0] + lim.max_m), abs=1e-6)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.6, -1.2])
+def test_the_foothold_never_crosses_the_stance_leg(yaw):
+    """Pushed towards the stance side, the left foot stops at
+    min_width_m from the stance sole (in its frame, whatever its yaw) and
+    the rest goes into the DCM offset."""
+    R = np.array([[math.cos(yaw), -math.sin(yaw)],
+                  [math.sin(yaw), math.cos(yaw)]])
+    u_nom = U0 + R @ (U_NOM - U0)
+    b_nom = R @ B_NOM
+    xi = U0 + (u_nom + b_nom - U0) * math.exp(-OMEGA) + R @ [0.0, -0.06]
+    a = _solve(xi, u_nom=u_nom, b_nom=b_nom, stance_yaw=yaw)
+    rel = R.T @ (a.u - U0)
+    lim = mut.StepLimits()
+    assert rel[1] >= lim.min_width_m - 1e-6
+    assert -lim.max_backward_m - 1e-6 <= rel[0] <= lim.max_forward_m + 1e-6
+
+
+def test_a_planned_foothold_far_outside_the_box_falls_back_to_the_box():
+    """A planned foothold more than max_m outside the kinematic box (after
+    earlier adjustments): the kinematic box alone decides."""
+    a = _solve(_on_plan_dcm(1.0), u_nom=np.array([1.5, 0.095]))
+    lim = mut.StepLimits()
+    assert a.u[0] <= U0[0] + lim.max_forward_m + 1e-6
+    assert 1.5 - a.u[0] > lim.max_m
+    assert a.u + a.b == pytest.approx(
+        mut.predicted_touchdown_dcm(_on_plan_dcm(1.0), U0, OMEGA, a.T),
+        abs=1e-6)
+
+
+def test_an_empty_box_is_a_value_error():
+    """Limits with no room (a width range below zero length) leave no
+    solution: ValueError naming the limits."""
+    bad = mut.StepLimits(min_width_m=0.5, max_width_m=0.4)
+    with pytest.raises(ValueError, match="step limits"):
+        _solve(_on_plan_dcm(1.0), limits=bad)
+
+
+def test_quintic_meets_its_end_conditions():
+    x, v, a = mut._quintic_full(0.0, 0.0, 0.7, 0.1, -0.3, 2.0, 0.5, 0.2,
+                                -1.0)
+    assert (x, v, a) == pytest.approx((0.1, -0.3, 2.0))
+    x, v, a = mut._quintic_full(0.7, 0.0, 0.7, 0.1, -0.3, 2.0, 0.5, 0.2,
+                                -1.0)
+    assert (x, v, a) == pytest.approx((0.5, 0.2, -1.0))
+    # The derivative is the velocity (central difference).
+    h = 1e-6
+    xp = mut._quintic_full(0.3 + h, 0.0, 0.7, 0.1, -0.3, 2.0, 0.5, 0.2,
+                           -1.0)[0]
+    xm = mut._quintic_full(0.3 - h, 0.0, 0.7, 0.1, -0.3, 2.0, 0.5, 0.2,
+                           -1.0)[0]
+    v = mut._quintic_full(0.3, 0.0, 0.7, 0.1, -0.3, 2.0, 0.5, 0.2, -1.0)[1]
+    assert (xp - xm) / (2 * h) == pytest.approx(v, rel=1e-6)
+
+
+def _swing():
+    return SwingTrajectory(t0=0.0, t1=2.0, p0=np.array([0.0, 0.095, 0.0]),
+                           p1=np.array([0.35, 0.095, 0.0]), yaw0=0.0,
+                           yaw1=0.1, apex_m=0.09, touchdown_speed=0.075,
+                           late_limit_m=0.05, xy_fraction=0.8,
+                           depth_m=0.005)
+
+
+@pytest.mark.parametrize("t_a", [0.4, 1.0, 1.5])
+def test_retargeted_swing_is_continuous_and_lands_on_the_new_foothold(t_a):
+    """Position, velocity and acceleration (and yaw) are continuous at the
+    retarget; at the new touchdown the reference is depth_m below the new
+    foothold, descending at the touchdown speed; after it, the late
+    descent stops at late_limit_m."""
+    sw = _swing()
+    p1 = np.array([0.55, 0.20, 0.0])
+    r = mut.retarget(sw, t_a, p1, 0.1, t_a + 0.6)
+    for a, b in zip(r(t_a), sw(t_a)):
+        assert np.allclose(a, b, atol=1e-9)
+    p, v, acc, yaw, _, _ = r(t_a + 0.6)
+    assert p == pytest.approx([0.55, 0.20, -0.005], abs=1e-9)
+    assert v == pytest.approx([0.0, 0.0, -0.075], abs=1e-9)
+    assert yaw == pytest.approx(0.1)
+    assert r(r.t_limit + 1.0)[0][2] == pytest.approx(-0.05)
+    # Smooth in between: no velocity jump over a 1 ms grid.
+    ts = np.arange(t_a, t_a + 0.6, 1e-3)
+    vs = np.array([r(t)[1] for t in ts])
+    assert np.max(np.abs(np.diff(vs, axis=0))) < 0.05
+
+
+def test_an_early_retarget_still_clears_the_ground():
+    """Retargeted while the foot is still rising (20 % of the swing), the
+    foot goes up to the original apex before it comes down."""
+    sw = _swing()
+    r = mut.retarget(sw, 0.4, np.array([0.5, 0.1, 0.0]), 0.0, 1.2)
+    zs = [r(t)[0][2] for t in np.linspace(0.4, 1.2, 81)]
+    assert max(zs) == pytest.approx(sw.apex_z, abs=1e-6)
+
+
+@pytest.mark.parametrize("key, value, named", [
+    ("step_adjustment_threshold_m", "0.0", "step_adjustment_threshold_m"),
+    ("step_adjustment_min_swing_s", "-1.0", "step_adjustment_min_swing_s"),
+    ("step_adjustment_min_width_m", "0.5", "step_adjustment_max_width_m"),
+    ("step_adjustment_double_support_s", "-0.1",
+     "step_adjustment_double_support_s")])
+def test_bad_step_adjustment_settings_name_the_key(key, value, named):
+    from pathlib import Path
+
+    from thor_drake.errors import ThorInputError
+    from thor_drake.scenario import load_scenario
+
+    walk = Path(__file__).resolve().parent.parent / "diagrams" / \
+        "walk_cement.yaml"
+    with pytest.raises(ThorInputError,
+                       match=f"controller.behavior.{named} must be"):
+        load_scenario(walk, overrides=[f"controller.behavior.{key}={value}"])
