@@ -6,6 +6,7 @@ from pydrake.systems.analysis import Simulator
 
 from thor_drake import conventions as cv
 from thor_drake import model
+from thor_drake.errors import ThorInputError
 from thor_drake.builder import build_diagram, set_initial_conditions
 from thor_drake.run import GRAVITY, run
 from thor_drake.scenario import load_scenario
@@ -75,13 +76,14 @@ def test_foot_sensors_measure_the_weight_above_them(stand_run):
         assert -0.09 < cop_x < 0.16 and abs(cop_y) < 0.07
 
 
-def _station_context(noise, seed=0):
+def _station_context(noise, seed=0, overrides=()):
     """The stand diagram ready to simulate, as run() prepares it: the random
     context first (it resets every state, the plant's included), then the
     initial conditions."""
     from pydrake.common import RandomGenerator
 
-    scenario = load_scenario(STAND, overrides=[f"sensors.noise={noise}"])
+    scenario = load_scenario(STAND, overrides=[f"sensors.noise={noise}",
+                                               *overrides])
     built = build_diagram(scenario)
     with quiet_drake_warnings():
         simulator = Simulator(built.diagram)
@@ -111,6 +113,37 @@ def test_encoders_are_quantized_to_15_bits_and_imu_matches_truth():
     assert np.linalg.norm(quat) == pytest.approx(1.0)
     assert angle < 5 * 0.0087 * np.sqrt(3)   # within 5 sigma of the noise
     assert angle > 0.0                       # ...and the noise is on
+
+
+def _attitude_error_rms(scale):
+    """RMS angle (rad) between the station's AHRS attitude and the true
+    pelvis attitude over the first 0.05 s, one sample per 2 ms (before
+    the 5 mm drop lands: later the noise has moved the robot differently
+    at each scale)."""
+    built, simulator, ctx = _station_context(
+        "true", 3, [f"sensors.noise_scale={scale}"])
+    station, plant = built.station, built.info.plant
+    sctx = station.GetMyContextFromRoot(ctx)
+    pctx = plant.GetMyContextFromRoot(ctx)
+    errs = []
+    for k in range(1, 26):
+        simulator.AdvanceTo(0.002 * k + 1e-4)
+        quat = station.GetOutputPort("imu_orientation").Eval(sctx)
+        true_quat = plant.GetPositions(pctx)[:4]
+        errs.append(2 * np.arccos(min(1.0, abs(float(quat @ true_quat)))))
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
+def test_noise_scale_multiplies_the_sensor_noise():
+    """sensors.noise_scale multiplies the noise: the same seed's AHRS
+    attitude error is 4 times larger at 2 than at 0.5, and about sqrt(3)
+    times the per-axis RMS at scale 1 (25 samples); a negative scale
+    names the key."""
+    lo, one, hi = (_attitude_error_rms(s) for s in (0.5, 1.0, 2.0))
+    assert hi / lo == pytest.approx(4.0, rel=1e-6)
+    assert one == pytest.approx(0.0087 * np.sqrt(3), rel=0.3)
+    with pytest.raises(ThorInputError, match="sensors.noise_scale"):
+        load_scenario(STAND, overrides=["sensors.noise_scale=-1"])
 
 
 def test_sensor_noise_is_seeded_and_switchable():

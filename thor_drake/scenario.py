@@ -91,6 +91,10 @@ class SensorConfig:
             (assumption: 0.01 rad/s).
         ft_force_noise_n: foot F/T force noise, RMS per axis (assumption).
         ft_torque_noise_nm: foot F/T torque noise, RMS per axis (assumption).
+        noise_scale: multiplies every sensor noise RMS above and, under
+            ``!SeaActuation``, the load cells' (``sea.load_cell_noise_rms``)
+            [-]: one key for the noise axis of a campaign (1: the values
+            as given; 0: noise-free, as ``noise: false``).
         rate_hz: sensor sampling rate (the 500 Hz bus, Sec. 2.3.2); its
             period must be at least ``plant.time_step`` (see "Rates" below).
     """
@@ -101,6 +105,7 @@ class SensorConfig:
     ahrs_gyro_noise_rad_s: float = 0.01
     ft_force_noise_n: float = 1.0
     ft_torque_noise_nm: float = 0.1
+    noise_scale: float = 1.0
     rate_hz: float = 500.0
 
 
@@ -558,7 +563,7 @@ def validate(s: Scenario) -> Scenario:
         raise ThorInputError("sensors.encoder_bits must be in [2, 32], got "
                              f"{s.sensors.encoder_bits}")
     for name in ("ahrs_orientation_noise_rad", "ahrs_gyro_noise_rad_s",
-                 "ft_force_noise_n", "ft_torque_noise_nm"):
+                 "ft_force_noise_n", "ft_torque_noise_nm", "noise_scale"):
         _nonnegative(f"sensors.{name}", getattr(s.sensors, name))
     if isinstance(s.controller, WholeBodyQp):
         from thor_drake.control.controller import validate_whole_body_qp

@@ -668,7 +668,9 @@ def make_station(scenario):
         # noise too.
         a = scenario.actuation
         a = dataclasses.replace(a, sea=dataclasses.replace(
-            a.sea, seed=scenario.random_seed))
+            a.sea, seed=scenario.random_seed,
+            load_cell_noise_rms=a.sea.load_cell_noise_rms
+            * scenario.sensors.noise_scale))
         act = _add_sea_actuation(b, plant, robot, jm, a)
     else:
         act = _add_ideal_actuation(b, plant, robot, jm, scenario.actuation)
@@ -678,7 +680,8 @@ def make_station(scenario):
         np.full(3, sc.ahrs_orientation_noise_rad),
         np.full(3, sc.ahrs_gyro_noise_rad_s),
         np.tile(np.concatenate([np.full(3, sc.ft_torque_noise_nm),
-                                np.full(3, sc.ft_force_noise_n)]), 2)])
+                                np.full(3, sc.ft_force_noise_n)]), 2)]) \
+        * sc.noise_scale
     sensor_period = 1.0 / sc.rate_hz
     sensors = b.AddSystem(StationSensors(
         plant=plant, joint_map=jm, period=sensor_period,

@@ -1,10 +1,7 @@
 # Faults on the cement walk (walk_cement.yaml, the whole 35 s plan): the
 # sensor noise and the controller's model of the robot.  A grid of
-#   - sensors.ahrs_orientation_noise_rad: the AHRS attitude noise at 0, 1,
-#     2 and 4 times its default 0.0087 rad (0.5 deg RMS).  A sweep axis
-#     sets one key, so this scales the attitude noise alone (the other
-#     noise RMS keep their defaults; sensors.noise: false would switch all
-#     of them off);
+#   - sensors.noise_scale: every sensor noise RMS (AHRS attitude and rate,
+#     foot F/T forces and torques) at 1, 2, 3 and 5 times its default;
 #   - controller.model_error.mass_fraction: every link's mass in the
 #     controller's model off by up to +-10 % (0: the exact model);
 # with 10 seeded samples per cell, the same in every cell: random_seed
@@ -20,7 +17,7 @@ fixed:
   # A fallen run ends 1 s after the fall is seen: its outcome is known.
   metrics.stop_after_fall_s: 1.0
 axes:
-  sensors.ahrs_orientation_noise_rad: [0.0, 0.0087, 0.0174, 0.0348]
+  sensors.noise_scale: [1.0, 2.0, 3.0, 5.0]
   controller.model_error.mass_fraction: [0.0, 0.1]
 random:
   seed: 1
