@@ -451,6 +451,51 @@ random: {seed: 1, count: 2, axes: {random_seed: {integers: [0, 9]}}}
     assert CALLS == [victim.stem]
 
 
+def test_report_summarizes_a_sweep_stopped_part_of_the_way(tmp_path,
+                                                         capsys):
+    """--report runs nothing and writes what the runs in DIR give: a grid
+    cell counts only its finished runs; a bisection cut short is
+    ``unfinished`` with its bracket so far, and its limit is a lower
+    bound of the full sweep's."""
+    from thor_drake.cli import main
+
+    grid = stand_sweep(tmp_path, """\
+axes:
+  push.force_n: [[50.0, 0.0, 0.0], [180.0, 0.0, 0.0]]
+random: {seed: 1, count: 2, axes: {random_seed: {integers: [0, 9]}}}
+""")
+    out = tmp_path / "grid"
+    with pytest.raises(KeyboardInterrupt):
+        run_inline(grid, out, run_fn=interrupting_run)     # 3 of 4 runs
+    CALLS.clear()
+    assert main(["sweep", str(grid), "--out", str(out), "--report",
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert CALLS == []
+    assert summary["runs"] == 3
+    assert sorted(c["runs"] for c in summary["cells"]) == [1, 2]
+    assert (out / "summary.json").exists() and (out / "runs.csv").exists()
+    # A bisection: drop the last probes of every case.
+    path = bisect_sweep(tmp_path, directions=DIRECTIONS[:2])
+    full = run_inline(path, tmp_path / "full")
+    runs = sorted((tmp_path / "full" / "runs").glob("*.json"),
+                  key=lambda p: p.stat().st_mtime)
+    for victim in runs[-4:]:
+        victim.unlink()
+    CALLS.clear()
+    assert main(["sweep", str(path), "--out", str(tmp_path / "full"),
+                 "--report", "--json"]) == 0
+    part = json.loads(capsys.readouterr().out)
+    assert CALLS == []
+    for a, b in zip(part["cases"], full["cases"]):
+        assert a["status"] in ("unfinished", "bracketed")
+        assert a["limit"] <= b["limit"]
+    assert any(c["status"] == "unfinished" for c in part["cases"])
+    assert main(["sweep", str(path), "--out", str(tmp_path / "none"),
+                 "--report"]) == 2
+    assert "holds no runs/" in capsys.readouterr().err
+
+
 def test_run_ids_hash_the_scenario_text_and_duration(tmp_path):
     (tmp_path / "s.yaml").write_text(STAND.read_text())
     body = ("scenario: s.yaml\nduration_s: {d}\nfixed:\n"

@@ -1100,6 +1100,8 @@ def summarize(plan: Plan, tasks) -> tuple:
     cases = []
     for t in tasks:
         c = t.case
+        if isinstance(t, _SingleRun) and t.record is None:
+            continue                  # not run yet (a --report of a part)
         if isinstance(t, _SingleRun):
             records = [(None, t.record)]
             kind = "random" if c.sample is not None else "grid"
@@ -1121,7 +1123,8 @@ def summarize(plan: Plan, tasks) -> tuple:
             entry = {"case": c.index, "cell": c.cell,
                      "params": c.cell_params, "sample": c.sample,
                      "sample_params": c.sample_params,
-                     "direction": c.direction, "status": t.status,
+                     "direction": c.direction,
+                     "status": t.status or "unfinished",
                      "limit": t.lo, "bracket": [t.lo, t.hi],
                      "probes": len(t.probes), "probe_errors": errors}
             if plan.bisect.key == "push.force_n" and \
@@ -1350,6 +1353,30 @@ def write_results(plan: Plan, tasks, out) -> dict:
     return summary
 
 
+def report_sweep(path, out) -> dict:
+    """Writes the results of the runs already in ``out``/runs and runs
+    nothing (``--report``): a sweep stopped part of the way.  Runs not yet
+    made count nowhere; a bisection not yet bracketed has the status
+    ``unfinished`` and its bracket so far (its limit is the largest
+    success so far, a lower bound)."""
+    plan = plan_sweep(path)
+    out = Path(out)
+    if not (out / "runs").is_dir():
+        raise ThorInputError(f"--report: {out} holds no runs/ folder (run "
+                             "the sweep first)")
+    store = RunStore(out)
+    tasks = [(_Bisect if plan.bisect is not None else _SingleRun)(plan, c)
+             for c in plan.cases]
+    for t in tasks:
+        while True:
+            spec = t.next_run()
+            record = None if spec is None else store.load(spec["id"])
+            if record is None:
+                break
+            t.feed(record)
+    return write_results(plan, tasks, out)
+
+
 def run_sweep(path, out, *, workers=None, ray=None, executor=None,
               run_fn=None, progress=True, retry_errors=False) -> dict:
     """Plans, runs (resuming from ``out``) and summarizes a sweep.
@@ -1417,6 +1444,9 @@ def add_parser(subparsers) -> None:
                    "(runs that crashed or timed out always run again)")
     p.add_argument("--dry-run", action="store_true",
                    help="check the sweep and list its cases; run nothing")
+    p.add_argument("--report", action="store_true",
+                   help="write the results of the runs already in DIR "
+                   "(a sweep stopped part of the way); run nothing")
     p.add_argument("--json", action="store_true",
                    help="print summary.json (default: summary.md)")
     p.set_defaults(func=_sweep)
@@ -1440,6 +1470,14 @@ def _sweep(args) -> int:
                   f"of {info['duration_s']:g} s ({info['scenario']})")
             for c in plan.cases:
                 print("  " + _case_text(c))
+        return 0
+    if args.report:
+        summary = report_sweep(args.sweep, args.out)
+        if args.json:
+            json.dump(summary, sys.stdout, indent=2, sort_keys=True)
+            print()
+        else:
+            sys.stdout.write(summary_markdown(summary))
         return 0
     try:
         summary = run_sweep(args.sweep, args.out, workers=args.workers,
