@@ -171,3 +171,30 @@ def test_bad_step_adjustment_settings_name_the_key(key, value, named):
     with pytest.raises(ThorInputError,
                        match=f"controller.behavior.{named} must be"):
         load_scenario(walk, overrides=[f"controller.behavior.{key}={value}"])
+
+
+def test_sub_plan_cuts_the_first_double_support_and_keeps_the_swing():
+    """sub_plan(double_support_s=...): step 0's double support is cut to
+    it, its swing kept, every later step as much sooner; a value longer
+    than the plan's changes nothing."""
+    from pathlib import Path
+
+    from thor_drake.control.step import sub_plan
+    from thor_drake.planning.footsteps import FootstepPlan
+
+    plan = FootstepPlan.load(Path(__file__).resolve().parent.parent /
+                             "diagrams" / "plans" / "walk_cement.yaml")
+    feet = (plan.initial_left_foot, plan.initial_right_foot)
+    base = sub_plan(plan, 2, feet)
+    cut = sub_plan(plan, 2, feet, double_support_s=0.2)
+    a, b = base.steps[0], cut.steps[0]
+    assert b.double_support_s == pytest.approx(0.2)
+    assert b.duration_s - b.double_support_s == pytest.approx(
+        a.duration_s - a.double_support_s)
+    shift = a.double_support_s - 0.2
+    for x, y in zip(base.steps[1:], cut.steps[1:]):
+        assert y.start_s == pytest.approx(x.start_s - shift)
+        assert y.duration_s == x.duration_s
+    same = sub_plan(plan, 2, feet, double_support_s=5.0)
+    assert [s.start_s for s in same.steps] == [s.start_s for s in base.steps]
+    assert same.steps[0].double_support_s == a.double_support_s
