@@ -45,15 +45,23 @@ def test_walk_cement_walks_every_step(cement_walk):
     assert m["leg_joint_limit_margin_min_deg"] > 3.0
 
 
+@pytest.fixture(scope="module")
+def first_steps_adjustable():
+    """12 s (three steps) of walk_cement.yaml with the step adjustment
+    on."""
+    s = load_scenario(WALK, overrides=[
+        "controller.behavior.step_adjustment=true"])
+    return run(scenario=s, duration=12.0).metrics
+
+
 @pytest.mark.slow
-def test_step_adjustment_leaves_the_unpushed_walk_alone(cement_walk):
+def test_step_adjustment_leaves_the_unpushed_walk_alone(
+        cement_walk, first_steps_adjustable):
     """With ``step_adjustment: true`` and no push the DCM never leaves the
     reference by the 3 cm threshold, so no foothold moves, no double
     support is cut, and the first three steps land when and where the
     walk without it lands them (12 s of the same scenario)."""
-    s = load_scenario(WALK, overrides=[
-        "controller.behavior.step_adjustment=true"])
-    m = run(scenario=s, duration=12.0).metrics
+    m = first_steps_adjustable
     assert m["step_adjustments"] == 0
     assert not any("adjust" in e or "cut" in e for _, e in m["walk_events"])
     assert len(m["steps"]) == 3
@@ -85,6 +93,25 @@ def test_step_adjustment_moves_the_pushed_step_and_lands_it_there():
     assert e["touchdown_s"] < cement_walk_step_2_touchdown() - 0.5
     d = np.subtract(e["foothold"][0:2], e["adjusted_foothold"][0:2])
     assert float(np.linalg.norm(d)) < 0.02
+
+
+@pytest.mark.slow
+def test_replanning_every_tick_tracks_no_worse(first_steps_adjustable):
+    """``replan: every_tick``: the DCM plan remade from the estimated DCM
+    at every controller tick walks the same three steps with a DCM error
+    (true DCM against the reference) no larger than the touchdown
+    replans' (the run above, whose references are those of the plain
+    walk), and its CoP error no larger either."""
+    s = load_scenario(WALK, overrides=[
+        "controller.behavior.replan=every_tick"])
+    m = run(scenario=s, duration=12.0).metrics
+    base = first_steps_adjustable
+    assert not m["fell"] and m["steps_completed"] == 3
+    assert m["qp_failures"] == 0
+    assert m["dcm_error_rms_m"] <= base["dcm_error_rms_m"]
+    assert m["dcm_error_max_m"] <= base["dcm_error_max_m"]
+    assert m["cop_error_rms_m"] <= base["cop_error_rms_m"]
+    assert m["behavior_update_ms_median"] is not None
 
 
 def cement_walk_step_2_touchdown():

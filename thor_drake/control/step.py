@@ -55,6 +55,7 @@ algebraic loop; its transitions act on the tick after they are detected.
 import copy
 import dataclasses as dc
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -79,6 +80,8 @@ from thor_drake.planning.footsteps import (SOLE_HALF_WIDTH_M, SOLE_HEEL_X_M,
 
 GRAVITY = 9.81
 MODES = ("standing", "double", "single", "final", "safe")
+#: When the DCM plan is remade (``Walk.replan``).
+REPLAN_MODES = ("touchdown", "every_tick")
 #: Toe-off stages of the trailing foot in double support (Sec. 3.5.2).
 TOE_NONE, TOE_SHIFTED, TOE_PIVOT, TOE_HELD = 0, 1, 2, 3
 
@@ -191,6 +194,16 @@ class Walk:
         toe_off_level_fraction: ... then back to level by this fraction
             of the swing: 0.8, the end of the swing's horizontal window
             (``swing_xy_fraction``), so the foot lands flat.
+        replan: ``touchdown`` (the default, Sec. 4.6): the DCM plan is
+            made at the walk's start and at every touchdown, from the
+            estimated DCM.  ``every_tick``: it is also remade at every
+            controller tick of a double or single support, from the
+            estimated DCM and CoM over the same steps (the time-varying
+            plan as an MPC, the continuous replanning the dissertation
+            leaves to future work, Ch. 4); not while a step adjustment's
+            reference holds.  Each replan costs one DCM plan over the
+            preview (``preview_steps``; 0, the whole rest of the walk, is
+            the dearest), measured in ``behavior_update_ms_*``.
         step_adjustment: when the estimated DCM leaves the reference by
             more than ``step_adjustment_threshold_m`` in single support,
             move the swing's foothold and shorten its remaining swing by
@@ -249,6 +262,7 @@ class Walk:
     toe_off_pivot_s: float = 0.4
     toe_off_swing_peak_fraction: float = 0.3
     toe_off_level_fraction: float = 0.8
+    replan: str = "touchdown"
     step_adjustment: bool = False
     step_adjustment_threshold_m: float = 0.03
     step_adjustment_min_swing_s: float = 0.4
@@ -325,6 +339,8 @@ def validate_walk(w: Walk) -> Walk:
         bad("toe_off_level_fraction",
             "in [toe_off_swing_peak_fraction + 0.05, 1]",
             w.toe_off_level_fraction)
+    if w.replan not in REPLAN_MODES:
+        bad("replan", "one of " + ", ".join(REPLAN_MODES), w.replan)
     for key in ("step_adjustment_threshold_m", "step_adjustment_min_swing_s",
                 "step_adjustment_max_forward_m",
                 "step_adjustment_max_width_m", "step_adjustment_max_m"):
@@ -503,6 +519,7 @@ class WalkState:
         # adjustment in this swing (t_a, xi_a, u0, omega), the plan's
         # touchdown DCM offset of this step, and this step's adjustments.
         self.shift = np.zeros(2)
+        self.e0 = None             # the eCMP start of the current plan
         self.ballistic = None
         self.b_nom = None
         self.adjustments = ()
@@ -568,6 +585,9 @@ class StepBehavior(LeafSystem):
             mpc_window_s=cfg.mpc_window_s)
         # Reject an infeasible plan before the simulation.
         self._nominal = dcm_mod.plan_dcm(self.plan, self._planner)
+        self._planner_dt = float(self.plan.dt_s)
+        #: Wall time (ms) of each periodic update, for the metrics.
+        self.update_ms = []
         self._omega0 = math.sqrt(GRAVITY / self.plan.com_height_m)
         self._detector = TouchdownDetector(
             force_low_n=cfg.touchdown_force_low_n,
@@ -684,7 +704,36 @@ class StepBehavior(LeafSystem):
             self._go_safe(st, t, f"replan failed: {e}")
             return
         st.t0 = t
+        st.e0 = e0
         st.replans += 1
+
+    def _replan_now(self, st: WalkState, t: float, x) -> None:
+        """``replan: every_tick``: the DCM plan of the current sub-plan
+        remade from the estimated DCM and CoM now (its time origin and
+        steps unchanged, so the references go on from here)."""
+        if st.traj is None or st.ballistic is not None:
+            return
+        tau = t - st.t0
+        if not tau < st.sub.duration_s - self._planner_dt:
+            return
+        com, comd, _ = self._estimate(x)
+        xi = com + comd / self._omega_at(st, t)
+        # The MPC's state is the DCM and its velocity; the velocity's
+        # initial value comes from the VRP the last plan has now (eq.
+        # 4.10), so the VRP is continuous from tick to tick and the MPC's
+        # correction accumulates (with the plan's own VRP there, every
+        # tick would start from the uncorrected VRP: measured, the DCM
+        # then diverges within a second).
+        vrp_now = st.traj.sample(tau)["vrp"]
+        try:
+            st.traj = dcm_mod.plan_dcm(st.sub, self._planner,
+                                       start_time=tau, initial_dcm=xi,
+                                       initial_vrp=vrp_now,
+                                       initial_com=com,
+                                       initial_com_velocity=comd,
+                                       initial_ecmp=st.e0)
+        except ThorInputError:
+            return          # keep the last plan (it is still valid)
 
     def _plan_of(self, st: WalkState) -> FootstepPlan:
         """The plan with the step adjustments so far: every foothold moved
@@ -780,6 +829,11 @@ class StepBehavior(LeafSystem):
         st.events = st.events + ((t, reason),)
 
     def _update(self, context, state):
+        w0 = time.perf_counter()
+        self._update_state(context, state)
+        self.update_ms.append(1e3 * (time.perf_counter() - w0))
+
+    def _update_state(self, context, state):
         st = copy.deepcopy(self._get(context))
         t = context.get_time()
         x = self._x_in.Eval(context)
@@ -794,8 +848,11 @@ class StepBehavior(LeafSystem):
             s0 = st.sub.steps[0]
             if t - st.t0 >= s0.start_s + s0.double_support_s - 1e-9:
                 self._lift_off(st, t, x)
-            elif cfg.toe_off:
-                self._toe_off(st, t, x, cv.FEET.index(s0.foot))
+            else:
+                if cfg.toe_off:
+                    self._toe_off(st, t, x, cv.FEET.index(s0.foot))
+                if cfg.replan == "every_tick":
+                    self._replan_now(st, t, x)
         elif st.mode == "single":
             sw = st.swing
             k = st.swing_foot
@@ -811,6 +868,9 @@ class StepBehavior(LeafSystem):
                 st.td_count, wrench, frac, st.base)
             if not hit and cfg.step_adjustment:
                 self._adjust(st, t, x)
+            if not hit and cfg.replan == "every_tick" and \
+                    st.mode == "single":
+                self._replan_now(st, t, x)
             if hit:
                 self._touchdown(st, t, x)
             elif t > sw.t_limit:

@@ -53,6 +53,10 @@ toe_offs                    --    double supports whose trailing foot
                                   pivoted onto its toe (the reactive
                                   toe-off, Sec. 3.5.2); per step its time
                                   and trigger in ``steps``
+behavior_update_ms_median,  ms    wall time of the step behaviour's periodic
+_p99                              update (median, 99th percentile): with
+                                  ``replan: every_tick`` it holds a DCM plan
+                                  per tick
 step_adjustments            --    steps whose foothold the step
                                   adjustment moved (``step_adjustment``);
                                   per step the foothold aimed at
@@ -312,6 +316,11 @@ def walk_metrics(r) -> dict:
     out["leg_joint_limit_margin_min_deg"] = margin
     out["leg_joint_limit_margin_joint"] = joint
     out["toe_offs"] = sum(1 for e in steps if e.get("toe_off") is not None)
+    ms = np.asarray(beh.update_ms, float)
+    out["behavior_update_ms_median"] = float(np.median(ms)) if ms.size \
+        else None
+    out["behavior_update_ms_p99"] = float(np.percentile(ms, 99)) \
+        if ms.size else None
     out["step_adjustments"] = sum(
         1 for e in steps if any("failed" not in a
                                 for a in e.get("adjustments") or ()))
