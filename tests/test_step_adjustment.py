@@ -174,6 +174,20 @@ def test_bad_step_adjustment_settings_name_the_key(key, value, named):
         load_scenario(walk, overrides=[f"controller.behavior.{key}={value}"])
 
 
+def test_step_adjustment_with_every_tick_replans_is_an_input_error():
+    from pathlib import Path
+
+    from thor_drake.errors import ThorInputError
+    from thor_drake.scenario import load_scenario
+
+    walk = Path(__file__).resolve().parent.parent / "diagrams" / \
+        "walk_cement.yaml"
+    with pytest.raises(ThorInputError, match="needs replan: touchdown"):
+        load_scenario(walk, overrides=[
+            "controller.behavior.step_adjustment=true",
+            "controller.behavior.replan=every_tick"])
+
+
 def test_sub_plan_cuts_the_first_double_support_and_keeps_the_swing():
     """sub_plan(double_support_s=...): step 0's double support is cut to
     it, its swing kept, every later step as much sooner; a value longer

@@ -341,6 +341,12 @@ def validate_walk(w: Walk) -> Walk:
             w.toe_off_level_fraction)
     if w.replan not in REPLAN_MODES:
         bad("replan", "one of " + ", ".join(REPLAN_MODES), w.replan)
+    if w.step_adjustment and w.replan == "every_tick":
+        raise ThorInputError(
+            "controller.behavior.step_adjustment needs replan: touchdown: "
+            "with every_tick the DCM reference starts at the estimate at "
+            "every tick, so the adjustment's trigger (the DCM error) "
+            "cannot fire (docs/walking.md)")
     for key in ("step_adjustment_threshold_m", "step_adjustment_min_swing_s",
                 "step_adjustment_max_forward_m",
                 "step_adjustment_max_width_m", "step_adjustment_max_m"):
