@@ -200,8 +200,8 @@ class Walk:
             controller tick of a double or single support, from the
             estimated DCM and CoM over the same steps (the time-varying
             plan as an MPC, the continuous replanning the dissertation
-            leaves to future work, Ch. 4); not while a step adjustment's
-            reference holds.  Each replan costs one DCM plan over the
+            leaves to future work, Ch. 4); not with ``step_adjustment``
+            (an input error).  Each replan costs one DCM plan over the
             preview (``preview_steps``; 0, the whole rest of the walk, is
             the dearest), measured in ``behavior_update_ms_*``.
         step_adjustment: when the estimated DCM leaves the reference by
