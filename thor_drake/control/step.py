@@ -205,8 +205,9 @@ class Walk:
             preview (``preview_steps``; 0, the whole rest of the walk, is
             the dearest), measured in ``behavior_update_ms_*``.
         step_adjustment: when the estimated DCM leaves the reference by
-            more than ``step_adjustment_threshold_m`` in single support,
-            move the swing's foothold and shorten its remaining swing by
+            more than ``step_adjustment_threshold_m`` in single support
+            and is outside the stance sole (where its CoP can no longer
+            hold it), move the swing's foothold and shorten its remaining swing by
             the DCM-offset step-timing QP of
             :mod:`~thor_drake.control.step_adjustment` (Khadiv et al.
             2016): the swing retargets from its current reference, the DCM
@@ -765,6 +766,13 @@ class StepBehavior(LeafSystem):
         xi = (com + comd / om)[0:2]
         err = xi - ref[0:2]
         if float(np.linalg.norm(err)) < cfg.step_adjustment_threshold_m:
+            return
+        # While the DCM is over the stance sole its CoP can still hold it:
+        # stepping then only makes things worse (measured: a 15 N s push
+        # the walk survives without adjustment fell with it).
+        sole = sole_corners(st.feet[1 - k], SOLE_HEEL_X_M, SOLE_TOE_X_M,
+                            SOLE_HALF_WIDTH_M)
+        if support_margin(xi, sole) >= 0.0:
             return
         if st.b_nom is None:
             # The plan's DCM offset from the foothold at its touchdown.
