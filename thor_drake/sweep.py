@@ -1471,17 +1471,10 @@ def _sweep(args) -> int:
             for c in plan.cases:
                 print("  " + _case_text(c))
         return 0
-    if args.report:
-        summary = report_sweep(args.sweep, args.out)
-        if args.json:
-            json.dump(summary, sys.stdout, indent=2, sort_keys=True)
-            print()
-        else:
-            sys.stdout.write(summary_markdown(summary))
-        return 0
     try:
-        summary = run_sweep(args.sweep, args.out, workers=args.workers,
-                            ray=args.ray, retry_errors=args.retry_errors)
+        summary = (report_sweep(args.sweep, args.out) if args.report else
+                   run_sweep(args.sweep, args.out, workers=args.workers,
+                             ray=args.ray, retry_errors=args.retry_errors))
     except KeyboardInterrupt:
         print(f"thor-drake: sweep interrupted; the finished runs are in "
               f"{Path(args.out) / 'runs'}, and the same command resumes",

@@ -45,6 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from thor_drake.control.swing import late_limit_time
+
 
 @dataclass(frozen=True)
 class StepLimits:
@@ -269,10 +271,8 @@ class RetargetedSwing:
 
     @property
     def t_limit(self) -> float:
-        if self.touchdown_speed <= 0:
-            return self.t1
-        return self.t1 + max(self.late_limit_m - self.depth_m,
-                             0.0) / self.touchdown_speed
+        return late_limit_time(self.t1, self.touchdown_speed,
+                               self.late_limit_m, self.depth_m)
 
     def __call__(self, t: float):
         p_a, v_a, a_a, y_a, yd_a, ydd_a = self.state_a
@@ -315,8 +315,7 @@ def retarget(swing, t: float, p1, yaw1: float, t1: float,
     return RetargetedSwing(
         t0=swing.t0, t_a=float(t), t1=float(t1),
         p0=np.asarray(swing.p0, float).copy(),
-        p1=np.asarray(p1, float).copy(), yaw0=float(getattr(swing, "yaw0",
-                                                               0.0)),
+        p1=np.asarray(p1, float).copy(), yaw0=float(swing.yaw0),
         yaw1=float(yaw1), state_a=tuple(swing(t)), apex_z=swing.apex_z,
         touchdown_speed=swing.touchdown_speed,
         late_limit_m=swing.late_limit_m, depth_m=swing.depth_m,

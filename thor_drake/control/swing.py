@@ -78,6 +78,15 @@ def _wrap(a):
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def late_limit_time(t1, touchdown_speed, late_limit_m, depth_m) -> float:
+    """When a swing reference that is ``depth_m`` below its foothold at
+    the planned touchdown ``t1`` and descends on at ``touchdown_speed``
+    reaches ``late_limit_m`` below it (s); ``t1`` if it does not move."""
+    if touchdown_speed <= 0:
+        return t1
+    return t1 + max(late_limit_m - depth_m, 0.0) / touchdown_speed
+
+
 @dataclass(frozen=True)
 class SwingTrajectory:
     """The swing-foot reference of one step (see the module docstring).
@@ -124,10 +133,8 @@ class SwingTrajectory:
     @property
     def t_limit(self) -> float:
         """When the late descent reaches ``late_limit_m`` (s)."""
-        if self.touchdown_speed <= 0:
-            return self.t1
-        return self.t1 + max(self.late_limit_m - self.depth_m,
-                             0.0) / self.touchdown_speed
+        return late_limit_time(self.t1, self.touchdown_speed,
+                               self.late_limit_m, self.depth_m)
 
     def __call__(self, t: float):
         """(p, v, a, yaw, yaw_rate, yaw_acc) at time t."""

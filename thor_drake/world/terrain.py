@@ -1269,8 +1269,9 @@ class _Builder:
         fixed geometry (stones, blocks, plates) use the box.  A HalfSpace
         in the same broadphase tree as other geometry crashes Drake 1.51.1
         at random (most likely because FCL builds its trees by sorting
-        bounding-box centres, and the HalfSpace's infinite box has none).  Anchored next
-        to a few hundred boxes it segfaulted in RegisterCollisionGeometry.
+        bounding-box centres, and the HalfSpace's infinite box has none).
+        Anchored next to a few hundred boxes it segfaulted in
+        RegisterCollisionGeometry.
         On a welded body (a dynamic geometry, in the tree with the robot's)
         it segfaulted in 4 of 6 runs of the ``walk_gravel.yaml`` smoke test
         while SceneGraph copied its geometry state (``SetRandomContext``),
