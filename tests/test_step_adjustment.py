@@ -98,6 +98,71 @@ def test_an_empty_box_is_a_value_error():
         _solve(_on_plan_dcm(1.0), limits=bad)
 
 
+RIGHT_SOLE = mut.sole_corners([U0[0] - 0.08, U0[1], 0.0, 0.0], -0.09, 0.16,
+                              0.07)
+
+
+def _touchdown_dcm(xi, v, T):
+    return mut.predicted_touchdown_dcm(xi, v, OMEGA, T)
+
+
+def _distance_to_segment(p, a, b):
+    d = b - a
+    s = np.clip((p - a) @ d / (d @ d), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + s * d)))
+
+
+def test_a_dcm_headed_for_the_new_foot_keeps_the_stance_vrp():
+    u = np.array([0.80, 0.06])
+    T = 0.4
+    # The DCM now that reaches a point of the segment U0 -> u.
+    goal = U0 + 0.9 * (u - U0)
+    xi = U0 + (goal - U0) * math.exp(-OMEGA * T)
+    v = mut.stance_vrp_shift(xi=xi, u0=U0, u=u, omega=OMEGA, T=T,
+                             sole=RIGHT_SOLE)
+    assert v == pytest.approx(U0, abs=1e-9)
+
+
+def test_a_dcm_beside_the_line_moves_the_stance_vrp_towards_it():
+    # A forward push during a left swing: the DCM runs ahead over the right
+    # foot, beside the line from the stance to the new left foot.
+    u = np.array([0.80, 0.06])
+    T = 0.4
+    xi = U0 + np.array([0.45, -0.015]) * math.exp(-OMEGA * T)
+    before = _distance_to_segment(_touchdown_dcm(xi, U0, T), U0, u)
+    v = mut.stance_vrp_shift(xi=xi, u0=U0, u=u, omega=OMEGA, T=T,
+                             sole=RIGHT_SOLE, inset_m=0.02)
+    after = _distance_to_segment(_touchdown_dcm(xi, v, T), U0, u)
+    assert after < 0.5 * before
+    # To the right of U0 (the side away from the new foot), inside the sole
+    # less its inset.
+    assert v[1] < U0[1]
+    assert mut.support_margin(v, RIGHT_SOLE) >= 0.02 - 1e-9
+
+
+def test_the_shifted_vrp_stops_at_the_sole_inset():
+    u = np.array([0.80, 0.06])
+    T = 0.3
+    xi = U0 + np.array([0.45, -0.20]) * math.exp(-OMEGA * T)
+    v = mut.stance_vrp_shift(xi=xi, u0=U0, u=u, omega=OMEGA, T=T,
+                             sole=RIGHT_SOLE, inset_m=0.02)
+    assert mut.support_margin(v, RIGHT_SOLE) == pytest.approx(0.02, abs=1e-9)
+    # ... on the line from U0 towards the full shift: closer to the segment
+    # than U0 would leave it.
+    assert _distance_to_segment(_touchdown_dcm(xi, v, T), U0, u) < \
+        _distance_to_segment(_touchdown_dcm(xi, U0, T), U0, u)
+
+
+def test_nearest_in_hull_is_the_point_inside_else_on_the_nearest_edge():
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    assert mut.nearest_in_hull([0.3, 0.4], square) == pytest.approx(
+        [0.3, 0.4])
+    assert mut.nearest_in_hull([2.0, 0.5], square) == pytest.approx(
+        [1.0, 0.5])
+    assert mut.nearest_in_hull([-1.0, -2.0], square) == pytest.approx(
+        [0.0, 0.0])
+
+
 def test_quintic_meets_its_end_conditions():
     x, v, a = mut._quintic_full(0.0, 0.0, 0.7, 0.1, -0.3, 2.0, 0.5, 0.2,
                                 -1.0)

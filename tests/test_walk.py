@@ -73,16 +73,19 @@ def test_step_adjustment_leaves_the_unpushed_walk_alone(
 
 @pytest.mark.slow
 def test_step_adjustment_moves_the_pushed_step_and_lands_it_there():
-    """25 N s forward on the back at 45 % of step 2's swing (which THOR
-    does not survive either way, docs/walking.md): once the DCM has left
-    the stance sole the adjustment moves that foothold forward and
-    shortens the swing, and the foot lands within 2 cm of the adjusted
-    foothold, no later than the adjusted time."""
+    """25 N s forward on the back at 45 % of step 2's swing (without the
+    adjustment THOR falls from 16 N s there, docs/robustness.md): once the
+    DCM has left the stance sole the adjustment moves that foothold
+    forward and shortens the swing, the foot lands within 2 cm of the
+    adjusted foothold, no later than the adjusted time, and THOR walks on
+    through step 3."""
     s = load_scenario(WALK, overrides=[
         "controller.behavior.step_adjustment=true", "push.swing_step=2",
         "push.swing_fraction=0.45", "push.duration_s=0.1",
         "push.force_n=[250.0, 0.0, 0.0]", "metrics.stop_after_fall_s=0.5"])
-    m = run(scenario=s, duration=11.5).metrics
+    m = run(scenario=s, duration=15.0).metrics
+    assert not m["fell"]
+    assert m["steps"][3]["touchdown_s"] is not None
     e = m["steps"][2]
     assert m["step_adjustments"] >= 1
     moves = [a for a in e["adjustments"] if "failed" not in a]

@@ -65,8 +65,10 @@ from pydrake.systems.framework import LeafSystem
 from thor_drake import conventions as cv
 from thor_drake import model
 from thor_drake.control import tasks
-from thor_drake.control.step_adjustment import (StepLimits, retarget,
+from thor_drake.control.step_adjustment import (StepLimits,
+                                                nearest_in_hull, retarget,
                                                 sole_corners,
+                                                stance_vrp_shift,
                                                 solve_adjustment,
                                                 support_margin)
 from thor_drake.control.swing import (SwingTrajectory, TouchdownDetector,
@@ -683,24 +685,33 @@ class StepBehavior(LeafSystem):
     # -- the state machine ------------------------------------------------
     def _replan(self, st: WalkState, t: float, x,
                 extend_s: float = 0.0, stance: int = -1,
-                double_support_s: float = None) -> None:
+                double_support_s: float = None,
+                from_dcm: bool = False) -> None:
         """A new DCM plan from the estimated DCM over the coming steps
         (the first double support ``extend_s`` longer).  ``stance`` >= 0:
         a touchdown after that foot's single support, so the eCMP plan
         starts where the single support's ended, at its toe point (not at
         the centre of the new stance, which would put the DCM reference
         some 10 cm from the DCM and have the MPC push the VRP to the
-        stance sole's outer edge to catch up)."""
+        stance sole's outer edge to catch up).  ``from_dcm``: the touchdown
+        of an adjusted step, where the DCM is near the new foothold, far
+        from the old stance's toe point: the eCMP plan starts at the point
+        of the support polygon nearest the DCM."""
         com, comd, _ = self._estimate(x)
+        om = self._omega_at(st, t)
+        xi = com + comd / om
         e0 = None
-        if stance >= 0 and self._cfg.replan_from_stance_ecmp:
+        if from_dcm:
+            corners = sole_corners(st.feet, SOLE_HEEL_X_M, SOLE_TOE_X_M,
+                                   SOLE_HALF_WIDTH_M)
+            z = 0.5 * (st.feet[0][2] + st.feet[1][2])
+            e0 = np.append(nearest_in_hull(xi[0:2], corners), z)
+        elif stance >= 0 and self._cfg.replan_from_stance_ecmp:
             e0 = foot_point(st.feet[stance],
                             self._planner.toe_off_offset_m)
         st.sub = sub_plan(self._plan_of(st), st.step, st.feet,
                           self._cfg.preview_steps, extend_s,
                           double_support_s)
-        om = self._omega_at(st, t)
-        xi = com + comd / om
         try:
             st.traj = dcm_mod.plan_dcm(st.sub, self._planner,
                                        initial_dcm=xi, initial_com=com,
@@ -797,7 +808,9 @@ class StepBehavior(LeafSystem):
         move = adj.u - sw.p1[0:2]
         p1 = np.array([adj.u[0], adj.u[1], sw.p1[2]])
         st.swing = retarget(sw, t, p1, sw.yaw1, t + adj.T)
-        st.ballistic = (t, xi.copy(), np.asarray(u0, float).copy(), om)
+        v = stance_vrp_shift(xi=xi, u0=u0, u=adj.u, omega=om, T=adj.T,
+                             sole=sole)
+        st.ballistic = (t, xi.copy(), v, om)
         st.shift = st.shift + move
         st.adjustments = st.adjustments + ({
             "time_s": float(t),
@@ -995,6 +1008,8 @@ class StepBehavior(LeafSystem):
         tol = self._cfg.touchdown_on_time_s
         kind = "early" if dt < -tol else "late" if dt > tol else "on_time"
         st.log = st.log + (self._log_entry(st, t, landed, kind),)
+        adjusted = bool(st.adjustments) and not all(
+            a.get("failed") for a in st.adjustments)
         st.toe_log = None
         st.swing_pitch = None
         st.ballistic = None
@@ -1017,7 +1032,7 @@ class StepBehavior(LeafSystem):
                                           "the stance, double support "
                                           f"cut to {ds:g} s"),)
             self._replan(st, t, x, early, stance=1 - k,
-                         double_support_s=ds)
+                         double_support_s=ds, from_dcm=adjusted)
         else:
             dcm0 = self._dcm_ref(st, t)[0]
             c = stance_center(st.feet[0], st.feet[1])

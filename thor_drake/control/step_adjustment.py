@@ -175,6 +175,54 @@ def solve_adjustment(*, xi, u0, u_nom, b_nom, omega, T_nom, T_min,
     return Adjustment(u=z[0:2].copy(), T=T, b=z[3:5].copy(), tau=tau)
 
 
+def stance_vrp_shift(*, xi, u0, u, omega, T, sole, inset_m: float = 0.02
+                     ) -> np.ndarray:
+    """The stance VRP for the rest of an adjusted swing that puts the
+    touchdown DCM on the segment from ``u0`` (the stance's VRP) to the new
+    foothold ``u``, or as far towards it as the stance sole allows.
+
+    The foothold QP holds the VRP at ``u0``.  Where it cannot put the
+    foothold far enough (a push beyond the step-length limit), the
+    touchdown DCM lands beside the line from the stance to the new foot:
+    outside the double support's polygon, which no CoP can then correct
+    (measured: a 25 N s forward push left the DCM 16 cm to the right of
+    the new left foot, and the double support rolled THOR over its right
+    foot).  With the VRP at ``v`` the touchdown DCM is
+    ``tau xi - (tau - 1) v`` (``tau = exp(omega T)``), so a target ``g``
+    needs ``v = (tau xi - g) / (tau - 1)``; ``v`` moves from ``u0``
+    towards that along a line, up to the stance sole shrunk by
+    ``inset_m`` (``sole``: its 4 corners, N x 2).
+
+    Returns the VRP (x, y)."""
+    xi = np.asarray(xi, float)[0:2]
+    u0 = np.asarray(u0, float)[0:2]
+    u = np.asarray(u, float)[0:2]
+    tau = math.exp(omega * T)
+    if not tau > 1.0 + 1e-9:
+        return u0.copy()
+    pred = tau * xi - (tau - 1.0) * u0
+    d = u - u0
+    s = float(np.clip((pred - u0) @ d / max(d @ d, 1e-18), 0.0, 1.0))
+    goal = u0 + s * d
+    v_full = (tau * xi - goal) / (tau - 1.0)
+    # Largest beta in [0, 1] with u0 + beta (v_full - u0) inside the
+    # shrunk sole (convex: one bound per edge).
+    from scipy.spatial import ConvexHull
+
+    eq = ConvexHull(np.asarray(sole, float)).equations
+    n, c = eq[:, :2], eq[:, 2] + inset_m
+    step = v_full - u0
+    beta = 1.0
+    for ni, ci in zip(n, c):
+        a0 = ni @ u0 + ci           # <= 0 inside
+        a1 = ni @ step
+        if a0 > 0.0:
+            return u0.copy()        # u0 already outside the shrunk sole
+        if a1 > 1e-12:
+            beta = min(beta, -a0 / a1)
+    return u0 + max(beta, 0.0) * step
+
+
 def support_margin(p, corners) -> float:
     """How far (m) the point ``p`` (x, y) is inside the convex hull of
     ``corners`` (N x 2): positive inside (the distance to the nearest
@@ -186,6 +234,28 @@ def support_margin(p, corners) -> float:
     d = hull.equations[:, :2] @ np.asarray(p, float)[0:2] \
         + hull.equations[:, 2]
     return float(-np.max(d))
+
+
+def nearest_in_hull(p, corners) -> np.ndarray:
+    """The point of the convex hull of ``corners`` (N x 2) nearest to
+    ``p`` (x, y): ``p`` itself if it is inside."""
+    from scipy.spatial import ConvexHull
+
+    pts = np.asarray(corners, float)
+    hull = ConvexHull(pts)
+    p = np.asarray(p, float)[0:2]
+    if np.all(hull.equations[:, :2] @ p + hull.equations[:, 2] <= 0.0):
+        return p.copy()
+    v = pts[hull.vertices]
+    best, best_d = None, math.inf
+    for a, b in zip(v, np.roll(v, -1, axis=0)):
+        ab = b - a
+        s = float(np.clip((p - a) @ ab / max(ab @ ab, 1e-18), 0.0, 1.0))
+        q = a + s * ab
+        d = float(np.linalg.norm(p - q))
+        if d < best_d:
+            best, best_d = q, d
+    return best
 
 
 def sole_corners(feet, heel_x, toe_x, half_width):
