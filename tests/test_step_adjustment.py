@@ -225,6 +225,8 @@ def test_an_early_retarget_still_clears_the_ground():
     ("step_adjustment_min_width_m", "0.5", "step_adjustment_max_width_m"),
     ("step_adjustment_double_support_s", "-0.1",
      "step_adjustment_double_support_s"),
+    ("step_adjustment_tilt_rate_rad_s", "-1.0",
+     "step_adjustment_tilt_rate_rad_s"),
     ("replan", "sometimes", "replan")])
 def test_bad_step_adjustment_settings_name_the_key(key, value, named):
     from pathlib import Path

@@ -209,13 +209,16 @@ class Walk:
         step_adjustment: when the estimated DCM leaves the reference by
             more than ``step_adjustment_threshold_m`` in single support
             and is outside the stance sole (where its CoP can no longer
-            hold it), move the swing's foothold and shorten its remaining swing by
+            hold it) or the pelvis tilts faster than
+            ``step_adjustment_tilt_rate_rad_s``, move the swing's foothold and shorten its remaining swing by
             the DCM-offset step-timing QP of
             :mod:`~thor_drake.control.step_adjustment` (Khadiv et al.
             2016): the swing retargets from its current reference, the DCM
             reference becomes the DCM's own evolution about the stance VRP
-            towards the new touchdown, and the steps after it move by the
-            same offset.  Off by default (the dissertation has none).
+            towards the new touchdown (about a stance VRP moved so that the
+            touchdown DCM lands between the feet), and the steps after it
+            move by the same offset.  Off by default (the dissertation has
+            none).
         step_adjustment_threshold_m: horizontal DCM error (estimate less
             reference) that triggers an adjustment (m).  0.03: 3.5 times
             the largest error of the unpushed cement walk (8.5 mm), and
@@ -237,6 +240,16 @@ class Walk:
             more than the threshold (no double support can stop it), the
             next step's double support is cut to this (s), so it lifts off
             at once; 0.2 leaves the unloading ramp most of its time.
+        step_adjustment_tilt_rate_rad_s: an adjustment may also fire
+            while the DCM is over the stance sole once the pelvis tilts
+            (the horizontal part of its estimated angular velocity) faster
+            than this (rad/s): a push at chest height gives the body a
+            pitch rate that the stance CoP cannot stop while it also holds
+            the DCM (measured: 25 N s backward at 45 % of a swing keeps
+            the DCM over the heel and falls by torso tilt without an
+            adjustment; with one at this rate it walks on).  1.0: 27
+            times the unpushed cement walk's largest (0.037 rad/s).  0:
+            the sole test alone.
     """
     plan: str = ""
     start_time_s: float = 1.0
@@ -275,6 +288,7 @@ class Walk:
     step_adjustment_max_width_m: float = 0.45
     step_adjustment_max_m: float = 0.30
     step_adjustment_double_support_s: float = 0.2
+    step_adjustment_tilt_rate_rad_s: float = 1.0
 
 
 def step_limits(w: Walk):
@@ -358,7 +372,8 @@ def validate_walk(w: Walk) -> Walk:
             bad(key, "> 0", v)
     for key in ("step_adjustment_max_backward_m",
                 "step_adjustment_min_width_m",
-                "step_adjustment_double_support_s"):
+                "step_adjustment_double_support_s",
+                "step_adjustment_tilt_rate_rad_s"):
         v = getattr(w, key)
         if not (math.isfinite(v) and v >= 0):
             bad(key, ">= 0", v)
@@ -566,6 +581,7 @@ class StepBehavior(LeafSystem):
         self._cfg = cfg = config
         self._cm = cm = controller_model
         self._ctx = cm.new_context()
+        self._nq = cm.plant.num_positions()
         self._q = np.asarray(q_reference, float)
         self._period = float(period)
         self._ground = float(ground_height)
@@ -783,7 +799,7 @@ class StepBehavior(LeafSystem):
         # the walk survives without adjustment fell with it).
         sole = sole_corners(st.feet[1 - k], SOLE_HEEL_X_M, SOLE_TOE_X_M,
                             SOLE_HALF_WIDTH_M)
-        if support_margin(xi, sole) >= 0.0:
+        if support_margin(xi, sole) >= 0.0 and not self._tilting(x):
             return
         if st.b_nom is None:
             # The plan's DCM offset from the foothold at its touchdown.
@@ -823,6 +839,15 @@ class StepBehavior(LeafSystem):
         st.events = st.events + ((t, f"step {st.step}: foothold moved by "
                                   f"{np.round(move, 3).tolist()} m, "
                                   f"touchdown in {adj.T:.2f} s"),)
+
+    def _tilting(self, x) -> bool:
+        """The pelvis's estimated roll/pitch rate is over
+        ``step_adjustment_tilt_rate_rad_s`` (never, if that is 0)."""
+        thr = self._cfg.step_adjustment_tilt_rate_rad_s
+        if not thr > 0.0:
+            return False
+        w = x[self._nq:self._nq + 2]        # world angular velocity x, y
+        return float(np.hypot(w[0], w[1])) > thr
 
     def _uncapturable(self, st: WalkState, x) -> bool:
         """The estimated DCM is outside the support polygon of both soles

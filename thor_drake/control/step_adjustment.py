@@ -29,6 +29,12 @@ planned foothold, and ``tau`` between ``exp(omega T_min)`` and
 ``w_b`` keeps the touchdown's DCM offset, and so the steps after it,
 near the plan's; the foothold and the timing take the error.
 
+After the QP, :func:`stance_vrp_shift` moves the held VRP inside the
+stance sole so that the touchdown DCM lands on the line from the stance
+to the new foothold (the QP's offset ``b`` keeps the plan's, which beside
+a step cut short by the length limit leaves the DCM outside the double
+support's polygon); the QP's foothold and timing stay as solved.
+
 What it assumes: omega constant over the rest of the swing (the hardware
 gait keeps the CoM height constant; the plan's omega varies by well under
 1 % there), the VRP at ``u0`` (the tracking law keeps the CoP near its
