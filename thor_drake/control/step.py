@@ -210,8 +210,9 @@ class Walk:
             more than ``step_adjustment_threshold_m`` in single support
             and is outside the stance sole (where its CoP can no longer
             hold it) or the pelvis tilts faster than
-            ``step_adjustment_tilt_rate_rad_s``, move the swing's foothold and shorten its remaining swing by
-            the DCM-offset step-timing QP of
+            ``step_adjustment_tilt_rate_rad_s``, move the swing's foothold
+            and shorten its remaining swing by the DCM-offset step-timing
+            QP of
             :mod:`~thor_drake.control.step_adjustment` (Khadiv et al.
             2016): the swing retargets from its current reference, the DCM
             reference becomes the DCM's own evolution about the stance VRP
