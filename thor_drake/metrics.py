@@ -62,15 +62,11 @@ def signed_distance_to_polygon(p, vertices) -> float:
     d = hull.equations[:, :2] @ np.asarray(p, float) + hull.equations[:, 2]
     if np.all(d <= 0):
         return float(-np.max(d))
-    # Outside: distance to the polygon (nearest edge segment).
-    best = np.inf
-    V = pts[hull.vertices]
-    for i in range(len(V)):
-        a, b = V[i], V[(i + 1) % len(V)]
-        ab = b - a
-        s = np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0)
-        best = min(best, np.linalg.norm(p - (a + s * ab)))
-    return -float(best)
+    # Outside: distance to the polygon's nearest point.
+    from thor_drake.control.step_adjustment import nearest_in_hull
+
+    p = np.asarray(p, float)
+    return -float(np.linalg.norm(p - nearest_in_hull(p, pts)))
 
 
 def foot_cop(wrench, depth=0.035):
