@@ -59,15 +59,29 @@ FIGURES = {"cement": SCENARIO, "4.8": DIAGRAMS / "cinder_blocks.yaml",
 def run(*, out_dir, plan=None, duration=None, record=False,
         scenario=None, fig="cement") -> dict:
     """Simulates, then writes the figures of ``fig`` ("cement": Figs.
-    2.17, 3.9-3.11; "4.8": Fig. 4.8) and the metrics; returns the
-    metrics."""
+    2.17, 3.9-3.11; "4.8": Fig. 4.8; "3.12": Fig. 3.12) and the metrics;
+    returns the metrics."""
+    if fig == "3.12":
+        out_dir = io.make_output_dir(out_dir)
+        overrides = [f"controller.behavior.plan={plan}"] if plan else []
+        return _terrain_cop_errors(out_dir, overrides, duration)
+    return run_result(out_dir=out_dir, plan=plan, duration=duration,
+                      record=record, scenario=scenario, fig=fig).metrics
+
+
+def run_result(*, out_dir, plan=None, duration=None, record=False,
+               scenario=None, fig="cement"):
+    """:func:`run` of one scenario ("cement" or "4.8"), returning its
+    ``thor_drake.run.RunResult`` (metrics, diagram, context and loggers)
+    for a caller that wants the logged series as well as the figures."""
     if fig not in FIGURES:
         raise ThorInputError(f"--fig must be one of {sorted(FIGURES)}, "
                              f"not {fig!r}")
+    if fig == "3.12":
+        raise ThorInputError("run_result runs one scenario (fig 'cement' "
+                             "or '4.8'); Fig. 3.12's three walks: run()")
     out_dir = io.make_output_dir(out_dir)
     overrides = [f"controller.behavior.plan={plan}"] if plan else []
-    if fig == "3.12":
-        return _terrain_cop_errors(out_dir, overrides, duration)
     s = load_scenario(scenario or FIGURES[fig], overrides=overrides)
     html = out_dir / "walk.html" if record else None
     result = run_scenario(scenario=s, duration=duration,
@@ -78,7 +92,7 @@ def run(*, out_dir, plan=None, duration=None, record=False,
         plot_dcm_vrp(series, out_dir / "fig4_8_dcm_vrp.png")
     else:
         plot_walk(series, out_dir)
-    return result.metrics
+    return result
 
 
 def _terrain_cop_errors(out_dir, overrides, duration) -> dict:

@@ -2,7 +2,7 @@
 
 pytest-xdist's ``--dist loadfile`` hands the test files to its workers in
 collection order, one file at a time.  A long file collected late (the
-gravel walk, about 9 minutes) then runs alone at the end while the other
+SEA walk, about 4 minutes) then runs alone at the end while the other
 worker idles; starting the longest files first keeps both workers busy
 until the end.
 """
@@ -12,8 +12,8 @@ import os
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 #: Test files run first, longest first (wall time of one worker on a
-#: 2-core machine: about 550, 200 and 150 s).
-LONGEST_FILES = ("test_walk_gravel.py", "test_walk_sea.py", "test_walk.py")
+#: 2-core machine: about 240, 220 and 200 s).
+LONGEST_FILES = ("test_walk_sea.py", "test_walk_gravel.py", "test_walk.py")
 
 
 def pytest_collection_modifyitems(items):

@@ -215,15 +215,14 @@ def test_walking_figures_example(tmp_path):
     ex = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ex)
     out = tmp_path / "figs"
-    m = ex.run(out_dir=out, plan=plan, duration=7.0)
+    result = ex.run_result(out_dir=out, plan=plan, duration=7.0)
+    m = result.metrics
     assert m["steps_completed"] == 1 and not m["fell"]
     for name in ("fig3_9_dcm.png", "fig3_10_left_foot_force.png",
                  "fig3_11_cop.png", "fig2_17_hip_torques.png",
                  "walk_metrics.json"):
         assert (out / name).stat().st_size > 1000, name
-    # The series themselves, from a second short run of the same plan.
-    s = load_scenario(WALK, overrides=[f"controller.behavior.plan={plan}"])
-    result = run(scenario=s, duration=7.0)
+    # The series the figures were drawn from.
     series = walk_series(result)
     weight = 60.0 * 9.81
     ts = series["t_state"]

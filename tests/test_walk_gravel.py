@@ -2,9 +2,10 @@
 terrain options it uses: a gravel bed sunk flush with the ground around
 it (``Gravel.embed_depth``) and rigid-hydroelastic loose stones
 (``LooseStones.rigid``), which make the walk affordable.  The slow test
-walks the whole plan (the CoP error against cement's, Fig. 3.12, is
-reported in docs/walking.md, not tested: the cement walk would add 2
-min)."""
+walks the first four steps of the plan on the bed (the whole plan, and
+the CoP error against cement's, Fig. 3.12, are reported in
+docs/walking.md, not tested: the whole walk takes about 10 min on a
+2-core machine, the suite's budget is 15)."""
 
 import math
 from pathlib import Path
@@ -17,7 +18,6 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from walk_checks import check_completed
 
 import thor_drake.world.terrain as mut
 from thor_drake.errors import ThorInputError
@@ -123,20 +123,35 @@ def test_rigid_is_validated():
             footholds_xy=[[0.0, 0.0]], rigid=1)]), "terrain")
 
 
+#: The gravel test's run: the plan's first four steps (planned touchdowns
+#: at 4.5, 8.0, 11.5 and 15.0 s), then 1 s of step 4's double support.
+GRAVEL_TEST_DURATION_S = 16.0
+
+
 @pytest.mark.slow
-def test_walk_gravel_walks_every_step():
-    """Every step of the cement walk's plan on gravel without a fall,
-    the pelvis within 5 cm of the final stance, no touchdown detected
-    before the true contact, no failed QP tick and the true DCM within
-    the cement walk's bounds (2 cm RMS, 6 cm peak; one run: 7.7 and
-    14.0 mm).  The touchdown latency bound of tests/walk_checks.py (60 ms)
-    does not hold: a sole meets the stones 6-7 mm above the cement the
-    plan expects, and one run gave 68 ms (docs/walking.md).  Wall time:
-    about 10 min on a 2-core machine (real-time factor 0.04-0.06)."""
-    m = run(scenario=load_scenario(
-        ROOT / "diagrams" / "walk_gravel.yaml")).metrics
+def test_walk_gravel_walks_its_first_four_steps():
+    """The first four steps of the cement walk's plan on gravel without a
+    fall: step 0 lands at the bed's edge, steps 1-3 on the stones, so at
+    the end both soles stand on them.  Every step planned to land by the
+    end landed, never before the true contact, with no failed QP tick and
+    the true DCM within the cement walk's bounds (2 cm RMS, 6 cm peak;
+    the whole 35 s walk gave 7.7 and 14.0 mm, and walks all 9 steps to
+    within 5 cm of its final stance: docs/walking.md).  The touchdown
+    latency bound of tests/walk_checks.py (60 ms) does not hold: a sole
+    meets the stones 6-7 mm above the cement the plan expects, and one
+    run gave 68 ms (docs/walking.md).  Wall time: about 4 min on a 2-core
+    machine (real-time factor 0.05-0.1 once a sole is on the stones)."""
+    m = run(scenario=load_scenario(ROOT / "diagrams" / "walk_gravel.yaml"),
+            duration=GRAVEL_TEST_DURATION_S).metrics
+    assert not m["fell"], m["fell_reason"]
     assert m["steps_planned"] == 9
-    check_completed(m)
+    due = [s for s in m["steps"]
+           if s["planned_touchdown_s"] < GRAVEL_TEST_DURATION_S]
+    assert len(due) == 4
+    assert all(s["touchdown_s"] is not None for s in due), m["steps"]
+    assert m["steps_completed"] == 4, m["steps"]
+    assert m["walk_mode_final"] == "double"
+    assert m["touchdowns_before_contact"] == 0
     assert m["qp_failures"] == 0
     assert m["dcm_error_rms_m"] < 0.02
     assert m["dcm_error_max_m"] < 0.06
