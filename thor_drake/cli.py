@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "thor_drake.control.commands",
     "thor_drake.world.probe",
     "thor_drake.sweep",
+    "thor_drake.sweep_compare",
 ]
 
 EXIT_INPUT_ERROR = 2
