@@ -1,7 +1,9 @@
 """Shared test setup: headless plotting, and the longest test files first.
 
 pytest-xdist's ``--dist loadfile`` hands the test files to its workers in
-collection order, one file at a time.  A long file collected late then
+collection order, one file at a time (with ``--no-loadscope-reorder``, in
+pyproject.toml's addopts: by default pytest-xdist sorts the files by their
+number of tests, most first, which puts the one-test walks last).  A long file collected late then
 runs alone at the end while the other worker idles; starting the longest
 files first (longest first: the rest are short) keeps both workers busy
 until the end.
