@@ -29,6 +29,7 @@ import sys
 from pathlib import Path
 
 from thor_drake.errors import ThorInputError
+from thor_drake.sweep import label
 
 #: Names of the eight horizontal directions 45 deg apart (x forward,
 #: y left), for the tables.
@@ -90,21 +91,20 @@ def _case_key(c) -> tuple:
 
 
 def _limit(c):
-    """(limit, unit) of a bisection case: the impulse [N s] when known."""
-    if c.get("limit_impulse_ns") is not None or "push_duration_s" in c:
-        d = c.get("push_duration_s")
-        b = c.get("bracket") or [None, None]
-        scale = d if d is not None else 1.0
+    """(limit, bracket, unit) of a bisection case: impulses [N s] when the
+    sweep bisected a push force (it then records the push duration)."""
+    b = c.get("bracket") or [None, None]
+    if "push_duration_s" in c:
+        d = c["push_duration_s"]
         return (c.get("limit_impulse_ns"),
-                [None if v is None else v * scale for v in b], "N s")
-    return c.get("limit"), c.get("bracket") or [None, None], ""
+                [None if v is None else v * d for v in b], "N s")
+    return c.get("limit"), b, ""
 
 
 def _label(params) -> str:
     if not params:
         return "-"
-    return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                     for k, v in params.items())
+    return ", ".join(f"{k}={label(v)}" for k, v in params.items())
 
 
 def compare(base: dict, new: dict) -> dict:
