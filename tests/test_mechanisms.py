@@ -218,6 +218,32 @@ def test_inverse_position_kinematics_recovers_q(mech):
     np.testing.assert_allclose(q_found, q, atol=1e-9)
 
 
+def test_leg_actuation_memo_returns_what_a_fresh_evaluation_gives():
+    """The remembered evaluations (the SEA chain asks for the same joint
+    vectors several times a tick) equal a fresh object's, bit for bit, for
+    more vectors than the memo holds, and a caller writing into a returned
+    array cannot change what the next call returns."""
+    act = mut.make_leg_actuation()
+    rng = np.random.default_rng(RNG_SEED)
+    qs = [rng.uniform(act.q_lower, act.q_upper)
+          for _ in range(act.MEMO_SIZE + 2)]
+    f = rng.uniform(-500.0, 500.0, 12)
+    for q in qs + qs[::-1] + qs:
+        fresh = mut.make_leg_actuation()
+        np.testing.assert_array_equal(act.lengths(q), fresh.lengths(q))
+        np.testing.assert_array_equal(act.jacobian(q), fresh.jacobian(q))
+        np.testing.assert_array_equal(act.forces_from_torques(q, f),
+                                      fresh.forces_from_torques(q, f))
+    l = act.lengths(qs[0])
+    l[:] = 0.0
+    _, J = act.lengths_and_jacobian(qs[0])
+    J[:] = 0.0
+    np.testing.assert_array_equal(act.lengths(qs[0]),
+                                  mut.make_leg_actuation().lengths(qs[0]))
+    np.testing.assert_array_equal(act.jacobian(qs[0]),
+                                  mut.make_leg_actuation().jacobian(qs[0]))
+
+
 def test_leg_inverse_position_kinematics_and_unreachable():
     act = mut.make_leg_actuation()
     rng = np.random.default_rng(RNG_SEED)

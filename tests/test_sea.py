@@ -181,6 +181,17 @@ def test_load_cell_noise_seeded_and_quantized():
                                         rel=0.1)
 
 
+def test_load_cell_noise_is_the_counter_based_philox_stream():
+    """Sample k's draws are those of a fresh Generator(Philox(key=seed,
+    counter=k)), whatever was drawn before (the bank reuses one bit
+    generator, so the order of evaluation cannot change the noise)."""
+    bank = mut.SeaBank(SeaConfig(seed=12345))
+    for k in (7, 0, 7, 2 ** 40, 3):
+        expected = np.random.Generator(np.random.Philox(
+            key=12345, counter=k)).standard_normal(12)
+        np.testing.assert_array_equal(bank._noise(k), expected)
+
+
 # --------------------------------------------------------------------------
 # Fig. 2.6 / Table 2.3: open-loop system identification
 

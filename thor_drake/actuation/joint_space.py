@@ -140,6 +140,7 @@ def JointImpedanceController_(T):
             self._limits = _leg_limits() if limits is None else limits
             self._lo = np.asarray(self._limits[0], float)
             self._hi = np.asarray(self._limits[1], float)
+            self._float = T is float
             self._setpoints = [self.DeclareVectorInputPort(name, N)
                                for name in SETPOINTS]
             self._q = self.DeclareVectorInputPort("joint_position", N)
@@ -190,6 +191,17 @@ def JointImpedanceController_(T):
             context.SetDiscreteState(self._sp, sp)
 
         def _update(self, context, ds):
+            if self._float:
+                X = np.concatenate([np.asarray(port.Eval(context))
+                                    for port in self._setpoints])
+                # All finite and the gains >= 0: only the position clamp
+                # can apply (the loop below gives the same result).
+                if np.isfinite(X).all() and not (X[3 * N:] < 0).any():
+                    q = X[:N]
+                    over, under = q > self._hi, q < self._lo
+                    if not (over.any() or under.any()):
+                        ds.set_value(self._sp, X)
+                        return
             last = context.get_discrete_state(self._sp).CopyToVector()
             counts = context.get_discrete_state(self._counts).CopyToVector()
             new = []

@@ -606,6 +606,7 @@ class LegActuation:
     def __init__(self, mechanisms: Sequence[ParallelMechanism |
                                             LeverMechanism]):
         self.mechanisms = tuple(mechanisms)
+        self._memo = {}
         joints = tuple(j for m in self.mechanisms for j in m.joint_names)
         if joints != conventions.LEG_JOINTS:
             raise ThorInputError(
@@ -699,8 +700,33 @@ class LegActuation:
         t[3 * n + 1] = 0.0
         return t
 
+    #: Evaluations remembered by :meth:`_eval` (the SEA chain evaluates the
+    #: same two joint vectors, true and encoder-measured, 4-5 times per
+    #: force-loop tick).
+    MEMO_SIZE = 4
+
     def _eval(self, q, with_jacobian):
-        """(l, J_first, J_second) for the 12 actuators (float q)."""
+        """(l, J_first, J_second) for the 12 actuators (float q).
+
+        The last :data:`MEMO_SIZE` results are remembered, keyed on the
+        bytes of q; they are read-only (the public methods return copies
+        or new arrays).
+        """
+        key = (q.tobytes(), with_jacobian)
+        memo = self._memo
+        hit = memo.get(key)
+        if hit is not None:
+            return hit
+        result = self._eval_uncached(q, with_jacobian)
+        for a in result:
+            if a is not None:
+                a.flags.writeable = False
+        if len(memo) >= self.MEMO_SIZE:
+            del memo[next(iter(memo))]       # the oldest entry
+        memo[key] = result
+        return result
+
+    def _eval_uncached(self, q, with_jacobian):
         n = self.num_actuators
         t = self._trig_of(q)
         if not with_jacobian:
@@ -727,7 +753,7 @@ class LegActuation:
         if q.dtype == object:
             return np.concatenate([m.lengths(q[s]) for m, s in
                                    zip(self.mechanisms, self.slices)])
-        return self._eval(q, False)[0]
+        return self._eval(q, False)[0].copy()
 
     def jacobian(self, q12) -> np.ndarray:
         """Block-diagonal J = dl/dq, shape (12, 12) [m]."""
@@ -752,7 +778,7 @@ class LegActuation:
         J = np.zeros(144)
         J[self._flat_a] = ja
         J[self._flat_b] = jb[self._pair_rows]
-        return l, J.reshape(12, 12)
+        return l.copy(), J.reshape(12, 12)
 
     def jacobian_blocks(self, q12) -> list[tuple[slice, np.ndarray]]:
         """[(slice, block)]: J[s, s] == block, one entry per mechanism.

@@ -334,15 +334,21 @@ def _is_float(T) -> bool:
 
 
 def _values(x) -> np.ndarray:
-    """Float values of a float or AutoDiff array."""
+    """Float values of a float or AutoDiff array (a float64 array itself,
+    not a copy: callers only read it)."""
     x = np.asarray(x)
     if x.dtype == object:
         return ExtractValue(x).reshape(x.shape)
+    if x.dtype == np.float64:
+        return x
     return x.astype(float)
 
 
 def _clip(x, limit):
     """Elementwise clip to +-limit; keeps AutoDiff derivatives inside."""
+    x = np.asarray(x)
+    if x.dtype == np.float64:
+        return np.clip(x, -limit, limit)
     v = _values(x)
     return np.where(v > limit, limit, np.where(v < -limit, -limit, x))
 
@@ -496,6 +502,9 @@ def SeaBank_(T):
             self._geometry = geometry
             self._n = n
             self._Ad, self._Bd = zoh_matrices(config)
+            self._philox = np.random.Philox(key=config.seed)
+            self._philox_key = self._philox.state["state"]["key"].copy()
+            self._rng = np.random.Generator(self._philox)
             # Default state: spring unloaded at q = 0, motor at rest.
             x0 = self.initial_state(np.zeros(n), 0.0)
             self._xd_index = self.DeclareDiscreteState(
@@ -562,16 +571,27 @@ def SeaBank_(T):
             f = self._spring_force(context)
             if cfg.noise_enabled:
                 k = int(round(float(_values(self._x(context))[-1])))
-                rng = np.random.Generator(np.random.Philox(
-                    key=cfg.seed, counter=k))
-                f = f + cfg.load_cell_noise_rms * rng.standard_normal(
-                    self._n)
+                f = f + cfg.load_cell_noise_rms * self._noise(k)
             if cfg.quantization_enabled:
                 lsb = cfg.load_cell_lsb
                 fv = np.clip(_values(f), -cfg.load_cell_full_scale,
                              cfg.load_cell_full_scale - lsb)
                 f = np.round(fv / lsb) * lsb
             out.SetFromVector(f)
+
+        def _noise(self, k):
+            """N standard normal draws of sample k: those of
+            ``Generator(Philox(key=seed, counter=k))``, from one bit
+            generator whose counter is reset (a new generator per sample
+            costs 4x more)."""
+            bitgen = self._philox
+            bitgen.state = {
+                "bit_generator": "Philox",
+                "state": {"counter": np.array([k, 0, 0, 0], np.uint64),
+                          "key": self._philox_key},
+                "buffer": np.zeros(4, np.uint64), "buffer_pos": 4,
+                "has_uint32": 0, "uinteger": 0}
+            return self._rng.standard_normal(self._n)
 
         def _calc_motor_angle(self, context, out):
             cfg = self._config
@@ -802,6 +822,8 @@ def SeaForceController_(T):
             n = config.num_actuators
             self._n = n
             self._layout = _Layout(n)
+            self._sl = {name: self._layout.sl(name)
+                        for name in self._layout.names}
             filt = controller_filters(config)
             self._deriv = filt["deriv"]
             nb = np.array([b for b, _ in filt["notch"]])   # (n, 3)
@@ -852,14 +874,16 @@ def SeaForceController_(T):
             n = self._n
             if self._gains_port.HasValue(context):
                 g = self._gains_port.Eval(context)
-            else:
+                return g[:n], g[n:2 * n], g[2 * n:]
+            if not hasattr(self, "_default_kpid"):
                 g = self.default_gains()
-            return g[:n], g[n:2 * n], g[2 * n:]
+                self._default_kpid = g[:n], g[n:2 * n], g[2 * n:]
+            return self._default_kpid
 
         def _step(self, context):
             """(i_out, i_dem, d_hat, x_next) at this tick."""
             cfg = self._config
-            L = self._layout
+            sl = self._sl
             x = context.get_discrete_state(self._xd_index).CopyToVector()
             fd = np.asarray(self._fd_port.Eval(context))
             fm = np.asarray(self._fm_port.Eval(context))
@@ -867,27 +891,27 @@ def SeaForceController_(T):
             e = fd - fm
             # derivative filter (TDF-II, first order)
             (b0, b1), (_, a1) = self._deriv
-            s_d = x[L.sl("deriv")]
+            s_d = x[sl["deriv"]]
             d = b0 * e + s_d
             s_d_next = b1 * e - a1 * d
-            integ = x[L.sl("integ")]
+            integ = x[sl["integ"]]
             pid = kp * e + integ + kd * d
             ff = fd / cfg.nominal_k_f if cfg.feedforward_enabled else 0 * fd
             xn = ff + pid
             nb, na = self._notch_b, self._notch_a
-            s1, s2 = x[L.sl("notch1")], x[L.sl("notch2")]
+            s1, s2 = x[sl["notch1"]], x[sl["notch2"]]
             u = nb[0] * xn + s1
             n1_next = nb[1] * xn - na[1] * u + s2
             n2_next = nb[2] * xn - na[2] * u
             # DOB: inverse nominal plant on f_m, Q_d on last demand
             (ib0, ib1, ib2), (_, ia1, ia2) = self._inv
             (qb0, qb1, qb2), (_, qa1, qa2) = self._qd
-            i_prev = x[L.sl("i_prev")]
-            r1, r2 = x[L.sl("inv1")], x[L.sl("inv2")]
+            i_prev = x[sl["i_prev"]]
+            r1, r2 = x[sl["inv1"]], x[sl["inv2"]]
             y_inv = ib0 * fm + r1
             inv1_next = ib1 * fm - ia1 * y_inv + r2
             inv2_next = ib2 * fm - ia2 * y_inv
-            t1, t2 = x[L.sl("qd1")], x[L.sl("qd2")]
+            t1, t2 = x[sl["qd1"]], x[sl["qd2"]]
             y_q = qb0 * i_prev + t1
             qd1_next = qb1 * i_prev - qa1 * y_q + t2
             qd2_next = qb2 * i_prev - qa2 * y_q
@@ -909,13 +933,10 @@ def SeaForceController_(T):
                 iv, ev = _values(i_dem), _values(e)
                 hold = (np.abs(iv) >= imax) & (np.sign(ev) == np.sign(iv))
                 integ_next = np.where(hold, integ, integ_next)
-            x_next = np.array(x, copy=True)
-            for name, val in (("integ", integ_next), ("deriv", s_d_next),
-                              ("notch1", n1_next), ("notch2", n2_next),
-                              ("inv1", inv1_next), ("inv2", inv2_next),
-                              ("qd1", qd1_next), ("qd2", qd2_next),
-                              ("i_prev", i_dem)):
-                x_next[L.sl(name)] = val
+            # In _Layout.names order.
+            x_next = np.concatenate([
+                integ_next, s_d_next, n1_next, n2_next, inv1_next, inv2_next,
+                qd1_next, qd2_next, i_dem]).astype(x.dtype, copy=False)
             return i_out, i_dem, d_hat, x_next
 
         def _update(self, context, discrete_state):
