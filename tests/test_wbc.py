@@ -346,6 +346,32 @@ def test_config_validation():
         mut.validate_config(mut.WbcConfig(rate_hz=0.0))
     with pytest.raises(ThorInputError, match="dcm_kp"):
         mut.validate_config(mut.WbcConfig(dcm_kp=[1.0, 2.0]))
+    for bad in (0.0, -0.1, math.nan):
+        with pytest.raises(ThorInputError, match="vertical_vrp_limit_m"):
+            mut.validate_config(mut.WbcConfig(vertical_vrp_limit_m=bad))
+
+
+def test_vertical_vrp_limit_saturates_only_the_vertical_correction(cm):
+    """A 0.2 m vertical DCM error asks eq. 3.19 for a VRP some 0.8 m off
+    the reference's height; vertical_vrp_limit_m holds it at the limit,
+    leaves x and y as they were, and inf is eq. 3.19 itself."""
+    x = cm.default_state()
+    com = cm.terms(x).com
+    refs = _stand_refs(cm, x, com + [0.01, -0.01, 0.2])
+    om, omd = float(refs.omega), float(refs.omega_dot)
+    z_ref = refs.dcm[2] - refs.dcm_dot[2] / (om - omd / om)
+
+    def vrp(limit):
+        core = mut.WbcCore(mut.WbcConfig(vertical_vrp_limit_m=limit), cm)
+        return core.tick(x, refs, np.zeros(18), np.zeros(30)).log[6:9]
+
+    free, held = vrp(math.inf), vrp(0.05)
+    assert abs(free[2] - z_ref) > 0.5
+    assert held[2] == pytest.approx(z_ref - 0.05 * np.sign(z_ref - free[2]),
+                                    abs=1e-12)
+    np.testing.assert_array_equal(held[:2], free[:2])
+    wide = vrp(10.0)
+    np.testing.assert_array_equal(wide, free)
 
 
 def test_table_3_1_defaults():
