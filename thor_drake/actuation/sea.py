@@ -824,6 +824,8 @@ def SeaForceController_(T):
             self._layout = _Layout(n)
             self._sl = {name: self._layout.sl(name)
                         for name in self._layout.names}
+            g = self.default_gains()
+            self._default_kpid = g[:n], g[n:2 * n], g[2 * n:]
             filt = controller_filters(config)
             self._deriv = filt["deriv"]
             nb = np.array([b for b, _ in filt["notch"]])   # (n, 3)
@@ -875,9 +877,6 @@ def SeaForceController_(T):
             if self._gains_port.HasValue(context):
                 g = self._gains_port.Eval(context)
                 return g[:n], g[n:2 * n], g[2 * n:]
-            if not hasattr(self, "_default_kpid"):
-                g = self.default_gains()
-                self._default_kpid = g[:n], g[n:2 * n], g[2 * n:]
             return self._default_kpid
 
         def _step(self, context):
