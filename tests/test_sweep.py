@@ -111,6 +111,56 @@ axes:
     assert len(ids) == 6
 
 
+STAND_SEA = REPO / "diagrams" / "stand_double_sea.yaml"
+
+
+def test_linked_keys_vary_together_crossed_with_the_axes(tmp_path):
+    """A breakaway friction and a kinetic one that must not exceed it:
+    static 0 alone would fail against the default kinetic 150 N, so the
+    pairs are loaded together, and each pair is crossed with the grid."""
+    path = stand_sweep(tmp_path, """\
+axes:
+  terrain.friction: [0.5, 0.9]
+linked:
+  actuation.sea.static_friction: [0.0, 100.0, 200.0]
+  actuation.sea.coulomb_friction: [0.0, 75.0, 150.0]
+""", scenario=STAND_SEA)
+    plan = mut.plan_sweep(path)
+    assert len(plan.cells) == 6 and len(plan.cases) == 6
+    triples = {(c.overrides["terrain.friction"],
+                c.overrides["actuation.sea.static_friction"],
+                c.overrides["actuation.sea.coulomb_friction"])
+               for c in plan.cases}
+    assert triples == {(mu, fs, fc) for mu in (0.5, 0.9)
+                       for fs, fc in ((0.0, 0.0), (100.0, 75.0),
+                                      (200.0, 150.0))}
+    summary = run_inline(path, tmp_path / "out")
+    assert summary["axes"] == ["terrain.friction",
+                               "actuation.sea.static_friction"]
+    assert [c["runs"] for c in summary["cells"]] == [1] * 6
+    table = (tmp_path / "out" / "summary.md").read_text()
+    assert ("| terrain.friction | actuation.sea.static_friction | "
+            "actuation.sea.coulomb_friction | runs |") in table
+    assert "| 0.5 | 100 | 75 | 1 |" in table
+
+
+@pytest.mark.parametrize("body, message", [
+    ("linked:\n  actuation.sea.static_friction: [0.0, 100.0]\n"
+     "  actuation.sea.coulomb_friction: [0.0]\n",
+     "linked: every key needs the same number of values"),
+    ("linked:\n  actuation.sea.static_friction: [200.0, 100.0]\n"
+     "  actuation.sea.coulomb_friction: [150.0, 150.0]\n",
+     r"linked\[1\]: .*coulomb_friction must not exceed static_friction"),
+    ("axes:\n  actuation.sea.static_friction: [200.0]\n"
+     "linked:\n  actuation.sea.static_friction: [200.0]\n",
+     "axes 'actuation.sea.static_friction' and linked"),
+])
+def test_bad_linked_keys_fail_up_front(tmp_path, body, message):
+    path = stand_sweep(tmp_path, body, scenario=STAND_SEA)
+    with pytest.raises(ThorInputError, match=message):
+        mut.plan_sweep(path)
+
+
 def test_scenario_path_is_relative_to_the_sweep_file(tmp_path):
     sub = tmp_path / "a" / "b"
     sub.mkdir(parents=True)

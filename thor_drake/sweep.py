@@ -148,6 +148,11 @@ class Sweep:
             before the end landed) or "push_recovered" (not fallen
             and the DCM error back under 1 cm within 2 s of the push end).
         axes: {dotted key: [values]}: the grid.
+        linked: {dotted key: [values]}: keys that vary together, the
+            i-th values of every key forming one value, crossed with
+            ``axes`` like one more axis (e.g. a breakaway friction and a
+            kinetic one that must not exceed it).  Every list has the
+            same length.
         fixed: {dotted key: value}: set on every run.
         random: seeded random samples (optional).
         bisect: a bisection per case (optional).
@@ -158,6 +163,7 @@ class Sweep:
     duration_s: Optional[float] = None
     success: str = "auto"
     axes: dict[str, list[AxisValue]] = dc.field(default_factory=dict)
+    linked: dict[str, list[AxisValue]] = dc.field(default_factory=dict)
     fixed: dict[str, AxisValue] = dc.field(default_factory=dict)
     random: Optional[RandomSamples] = None
     bisect: Optional[Bisection] = None
@@ -292,6 +298,7 @@ def _check_keys(sweep: Sweep, source: str):
     """The same key twice, or one key inside another, is an error."""
     keys = [("fixed", k) for k in sweep.fixed]
     keys += [("axes", k) for k in sweep.axes]
+    keys += [("linked", k) for k in sweep.linked]
     if sweep.random is not None:
         keys += [("random.axes", k) for k in sweep.random.axes]
     if sweep.bisect is not None:
@@ -320,6 +327,13 @@ def _check_section(sweep: Sweep, source: str):
         if not values:
             raise ThorInputError(f"{source}: axes.{key}: needs at least "
                                  "one value")
+    lengths = {key: len(values) for key, values in sweep.linked.items()}
+    if lengths and (min(lengths.values()) == 0
+                    or len(set(lengths.values())) > 1):
+        raise ThorInputError(
+            f"{source}: linked: every key needs the same number of values "
+            f"(at least one), got "
+            + ", ".join(f"{k}: {n}" for k, n in lengths.items()))
     r = sweep.random
     if r is not None:
         check_seed(f"{source}: random.seed", r.seed)
@@ -482,6 +496,9 @@ def plan_sweep(path) -> Plan:
     for key, values in sweep.axes.items():
         for v in values:
             load(f"axes.{key}", {**fixed, key: v}, context)
+    linked = _linked_values(sweep)
+    for i, values in enumerate(linked):
+        load(f"linked[{i}]", {**fixed, **values}, context)
     if sweep.random is not None:
         for key, ax in sweep.random.axes.items():
             for v in (ax.uniform or ax.integers or ax.choice):
@@ -502,8 +519,9 @@ def plan_sweep(path) -> Plan:
         criterion = _auto_success(base)
 
     keys = list(sweep.axes)
-    cells = [dict(zip(keys, combo)) for combo in
-             itertools.product(*(sweep.axes[k] for k in keys))]
+    cells = [{**dict(zip(keys, combo)), **group} for combo in
+             itertools.product(*(sweep.axes[k] for k in keys))
+             for group in (linked or [{}])]
     samples = _samples(sweep.random)
     n_cases = len(cells) * len(samples) * (len(directions) if directions
                                            else 1)
@@ -553,10 +571,20 @@ def plan_sweep(path) -> Plan:
     return plan
 
 
+def _linked_values(sweep: Sweep) -> list:
+    """The ``linked`` groups: [{key: its i-th value}], or []."""
+    keys = list(sweep.linked)
+    if not keys:
+        return []
+    return [{k: sweep.linked[k][i] for k in keys}
+            for i in range(len(sweep.linked[keys[0]]))]
+
+
 def _first_values(sweep: Sweep) -> dict:
     """{key: the first value it takes} over the axes, the random keys and
     the bisection (its ``low`` along its first direction)."""
     out = {k: v[0] for k, v in sweep.axes.items() if v}
+    out.update({k: v[0] for k, v in sweep.linked.items() if v})
     if sweep.random is not None:
         for key, ax in sweep.random.axes.items():
             spec = ax.uniform or ax.integers or ax.choice
@@ -1141,7 +1169,9 @@ def summarize(plan: Plan, tasks) -> tuple:
     summary = {
         "sweep": str(plan.sweep_path), "scenario": str(plan.scenario_path),
         "duration_s": plan.duration_s, "success": plan.success,
-        "axes": list(plan.sweep.axes), "fixed": plan.sweep.fixed,
+        # The linked keys count as one axis, named by the first.
+        "axes": list(plan.sweep.axes) + list(plan.sweep.linked)[:1],
+        "linked": list(plan.sweep.linked), "fixed": plan.sweep.fixed,
         "runs": len(rows),
         "errors": sum(1 for r in rows if r["status"] != "ok"),
         "cells": cells if plan.bisect is None else None,
@@ -1180,7 +1210,9 @@ def summary_markdown(summary) -> str:
              f"`{summary['success']}`; {summary['runs']} runs, "
              f"{summary['errors']} errors.", ""]
     if summary["cells"] is not None:
-        axes = summary["axes"] or ["(all runs)"]
+        cells = summary["cells"]
+        axes = (list(cells[0]["params"]) if cells and cells[0]["params"]
+                else ["(all runs)"])
         lines += ["| " + " | ".join(axes) + " | runs | successes | rate "
                   "| Wilson 95 % | errors |",
                   "|" + "---|" * (len(axes) + 5)]
