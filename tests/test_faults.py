@@ -524,3 +524,85 @@ def test_sea_rating_reads_the_spring_forces():
     # The peak is over the 2 ms samples, which include the landing.
     assert r.metrics["actuator_force_peak_n"]["r_knee_pitch_act"] > \
         abs(f[knee])
+
+
+# ---------------------------------------------------------------------------
+# Sensor dropouts: a lost frame holds the group's previous sample
+
+def _station_sensor_trace(p, ticks=60):
+    """The station alone (no controller, THOR falling freely 1 m above the
+    ground, so the plant moves the same with or without dropouts): its
+    sensor outputs in the middle of each 500 Hz tick."""
+    from pydrake.common import RandomGenerator
+    from pydrake.systems.analysis import Simulator
+
+    from thor_drake import model
+    from thor_drake.station import make_station
+
+    s = load_scenario(DIAGRAMS / "stand_double.yaml", overrides=[
+        f"sensors.dropout_probability={p}"])
+    station, info = make_station(s)
+    sim = Simulator(station)
+    ctx = sim.get_mutable_context()
+    station.SetRandomContext(ctx, RandomGenerator(s.random_seed))
+    for i in range(station.num_input_ports()):
+        port = station.get_input_port(i)
+        port.FixValue(ctx, np.zeros(port.size()))
+    q0 = model.nominal_joint_positions(s.initial.crouch_rad)
+    model.set_standing_state(
+        info.plant, info.plant.GetMyMutableContextFromRoot(ctx), q0,
+        model_instance=info.robot_instance, ground_height=0.0,
+        drop_height=1.0)
+    names = ("joint_position_measured", "imu_angular_velocity",
+             "foot_wrench_left", "foot_wrench_right")
+    period = 1.0 / s.sensors.rate_hz
+    out = {n: [] for n in names}
+    for k in range(ticks):
+        sim.AdvanceTo((k + 0.5) * period)
+        for n in names:
+            out[n].append(station.GetOutputPort(n).Eval(ctx).copy())
+    dropped = station.GetOutputPort("sensor_frames_dropped").Eval(ctx)
+    return {n: np.array(v) for n, v in out.items()}, dropped
+
+
+def test_sensor_dropouts_hold_the_last_frame_and_keep_the_noise_draws():
+    """Each group (joints, AHRS, each F/T) is lost on its own draws; a lost
+    frame repeats the group's previous output, a delivered one is exactly
+    the lossless run's (the dropout source does not move the noise
+    source's seed)."""
+    ref, none = _station_sensor_trace(0.0)
+    np.testing.assert_array_equal(none, np.zeros(4))
+    out, dropped = _station_sensor_trace(0.4)
+    names = ("joint_position_measured", "imu_angular_velocity",
+             "foot_wrench_left", "foot_wrench_right")
+    held_counts = []
+    for n in names:
+        a, r = out[n], ref[n]
+        np.testing.assert_array_equal(a[0], r[0])   # never the first
+        fresh = np.all(a[1:] == r[1:], axis=1)
+        held = np.all(a[1:] == a[:-1], axis=1)
+        assert np.all(fresh | held), n
+        held_counts.append(int(np.sum(held & ~fresh)))
+    # 59 draws each at 0.4: 23.6 expected, 3.8 sd.
+    assert np.all((dropped >= 10) & (dropped <= 38)), dropped
+    # The noisy groups never repeat by themselves: every held frame is
+    # a counted loss (the joint encoders can repeat a quantized value).
+    assert held_counts[1:] == [int(d) for d in dropped[1:]]
+    assert len(set(dropped.tolist())) > 1        # independent draws
+
+
+@pytest.mark.parametrize("value", ["1.0", "-0.1", "nan"])
+def test_bad_sensor_dropout_probability_names_the_key(value):
+    with pytest.raises(ThorInputError, match="sensors.dropout_probability"):
+        load_scenario(DIAGRAMS / "stand_double.yaml", overrides=[
+            f"sensors.dropout_probability={value}"])
+
+
+def test_sensor_dropouts_are_counted_in_the_metrics():
+    from thor_drake.run import run
+
+    m = run(scenario=load_scenario(DIAGRAMS / "stand_double.yaml", overrides=[
+        NO_SETTLE, "sensors.dropout_probability=0.2"]), duration=0.2).metrics
+    # 4 groups x 99 draws at 0.2: 79 expected, 8 sd.
+    assert 40 <= m["sensor_frames_dropped"] <= 120
+    assert not m["fell"]

@@ -97,6 +97,15 @@ class SensorConfig:
             as given; 0: noise-free, as ``noise: false``).
         rate_hz: sensor sampling rate (the 500 Hz bus, Sec. 2.3.2); its
             period must be at least ``plant.time_step`` (see "Rates" below).
+        dropout_probability: probability that a sensor frame is lost, in
+            [0, 1) [-]: each tick, each of four groups (the joint encoders
+            with the joint torque estimates, the AHRS, the left and the
+            right foot F/T) is lost on its own draw, and the group's
+            outputs hold the previous frame (what a missed frame looks like
+            to the reader).  Counted in the ``sensor_frames_dropped``
+            metric.  Seeded by ``random_seed`` through a uniform random
+            source that exists only when this is > 0, so a run without
+            dropouts draws the same noise as before the key existed.
     """
     noise: bool = True
     encoder_bits: int = 15
@@ -107,6 +116,7 @@ class SensorConfig:
     ft_torque_noise_nm: float = 0.1
     noise_scale: float = 1.0
     rate_hz: float = 500.0
+    dropout_probability: float = 0.0
 
 
 @dc.dataclass
@@ -565,6 +575,10 @@ def validate(s: Scenario) -> Scenario:
     for name in ("ahrs_orientation_noise_rad", "ahrs_gyro_noise_rad_s",
                  "ft_force_noise_n", "ft_torque_noise_nm", "noise_scale"):
         _nonnegative(f"sensors.{name}", getattr(s.sensors, name))
+    p = s.sensors.dropout_probability
+    if not (isinstance(p, (int, float)) and 0.0 <= p < 1.0):
+        raise ThorInputError("sensors.dropout_probability must be in [0, 1),"
+                             f" got {p}")
     if isinstance(s.controller, WholeBodyQp):
         from thor_drake.control.controller import validate_whole_body_qp
 

@@ -29,6 +29,8 @@ side of every diagram, with the port vocabulary of ARCHITECTURE.md:
     - actuator_over_rating_s      (12, s each leg actuator spent above its
                                    640 N continuous rating; cheat)
     - actuator_force_peak_n       (12, N, peak |force| per leg actuator)
+    - sensor_frames_dropped       (4, count of sensor frames lost per
+                                   StationSensors.DROPOUT_GROUPS)
 
 All joint vectors are in ``conventions.CONTROLLED_JOINTS`` order.  The cheat
 ports are for metrics, plots and tests only; controllers never read them.
@@ -148,12 +150,25 @@ class StationSensors(LeafSystem):
     Noise comes from the ``noise`` input (18 standard normal samples per
     tick: a Drake RandomSource, seeded through the Context); it is scaled
     here.
+
+    Dropouts (``dropout_probability`` > 0): each tick, each of the
+    :data:`DROPOUT_GROUPS` is lost when its entry of the ``dropout_sample``
+    input (uniform in [0, 1)) is below the probability; its outputs then
+    hold the previous frame (the encoder velocity filter holds too).  The
+    first frame is never lost.  ``sensor_frames_dropped`` counts the lost
+    frames per group.
     """
+
+    #: The sensor groups that drop out together, in ``dropout_sample`` and
+    #: ``sensor_frames_dropped`` order.
+    DROPOUT_GROUPS = ("joints", "ahrs", "ft_left", "ft_right")
 
     def __init__(self, *, plant, joint_map: model.JointMap, period: float,
                  encoder_bits: int, velocity_filter_hz: float,
-                 noise_scales: np.ndarray, leg_velocity_input: bool = False):
+                 noise_scales: np.ndarray, leg_velocity_input: bool = False,
+                 dropout_probability: float = 0.0):
         super().__init__()
+        self._p_drop = float(dropout_probability)
         self._nq = plant.num_positions()
         self._q = joint_map.q_index
         self._res = 2 * np.pi / (2 ** encoder_bits)
@@ -186,6 +201,12 @@ class StationSensors(LeafSystem):
         self._imu_w = self.DeclareDiscreteState(3)
         self._ft = [self.DeclareDiscreteState(6) for _ in cv.FEET]
         self._initialized = self.DeclareDiscreteState(1)
+        ng = len(self.DROPOUT_GROUPS)
+        self._dropped = self.DeclareDiscreteState(ng)
+        self._dropout_port = None
+        if self._p_drop > 0.0:
+            self._dropout_port = self.DeclareVectorInputPort(
+                "dropout_sample", ng)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareStateOutputPort("joint_position_measured", self._qm)
         self.DeclareStateOutputPort("joint_velocity_estimated", self._vm)
@@ -194,12 +215,38 @@ class StationSensors(LeafSystem):
         self.DeclareStateOutputPort("imu_angular_velocity", self._imu_w)
         self.DeclareStateOutputPort("foot_wrench_left", self._ft[0])
         self.DeclareStateOutputPort("foot_wrench_right", self._ft[1])
+        self.DeclareStateOutputPort("sensor_frames_dropped", self._dropped)
 
     def _update(self, context, ds):
+        first = context.get_discrete_state(self._initialized).get_value()[0]
+        lost = (False,) * len(self.DROPOUT_GROUPS)
+        if self._dropout_port is not None and first != 0.0:
+            lost = tuple(self._dropout_port.Eval(context) < self._p_drop)
+            if any(lost):
+                count = context.get_discrete_state(self._dropped).get_value()
+                ds.set_value(self._dropped, count + np.array(lost, float))
         x = self._state_port.Eval(context)
         n = self._noise_port.Eval(context) * self._scales
+        if not lost[0]:
+            self._update_joints(context, ds, x, first)
+        if not lost[1]:
+            quat = x[self._quat:self._quat + 4]
+            quat = quat / np.linalg.norm(quat)
+            R = _quat_to_rot(quat)
+            w_body = R.T @ x[self._omega:self._omega + 3]
+            ds.set_value(self._imu_q, _quat_mul(quat, _small_quat(n[0:3])))
+            ds.set_value(self._imu_w, w_body + n[3:6])
+        if not (lost[2] and lost[3]):
+            forces = self._reaction_port.Eval(context)
+            for k, idx in enumerate(self._ft_index):
+                if lost[2 + k]:
+                    continue
+                F = forces[idx]  # F_CJc_Jc: on the sole, at the sensor frame
+                wrench = -F.get_coeffs()          # [torque; force]
+                ds.set_value(self._ft[k], wrench + n[6 + 6 * k:12 + 6 * k])
+
+    def _update_joints(self, context, ds, x, first):
         qm = np.round(x[self._q] / self._res) * self._res
-        first = context.get_discrete_state(self._initialized).get_value()[0]
         if first == 0.0:
             vm = np.zeros(NUM)
         else:
@@ -214,17 +261,6 @@ class StationSensors(LeafSystem):
         ds.set_value(self._qm, qm)
         ds.set_value(self._vm, vm)
         ds.set_value(self._tm, self._torque_port.Eval(context))
-        quat = x[self._quat:self._quat + 4]
-        quat = quat / np.linalg.norm(quat)
-        R = _quat_to_rot(quat)
-        w_body = R.T @ x[self._omega:self._omega + 3]
-        ds.set_value(self._imu_q, _quat_mul(quat, _small_quat(n[0:3])))
-        ds.set_value(self._imu_w, w_body + n[3:6])
-        forces = self._reaction_port.Eval(context)
-        for k, idx in enumerate(self._ft_index):
-            F = forces[idx]  # F_CJc_Jc: on the sole, at the sensor frame
-            wrench = -F.get_coeffs()          # [torque; force]
-            ds.set_value(self._ft[k], wrench + n[6 + 6 * k:12 + 6 * k])
 
 
 def _quat_to_rot(q):
@@ -688,7 +724,8 @@ def make_station(scenario):
         encoder_bits=sc.encoder_bits,
         velocity_filter_hz=sc.joint_velocity_filter_hz,
         noise_scales=scales if sc.noise else np.zeros(18),
-        leg_velocity_input=act.leg_velocity is not None))
+        leg_velocity_input=act.leg_velocity is not None,
+        dropout_probability=sc.dropout_probability))
     sensors.set_name("sensors")
     b.Connect(plant.get_state_output_port(),
               sensors.GetInputPort("plant_state"))
@@ -737,6 +774,17 @@ def make_station(scenario):
     for name in ("actuator_over_rating_s", "actuator_force_peak_n"):
         b.ExportOutput(rating.GetOutputPort(name), name)
     b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    b.ExportOutput(sensors.GetOutputPort("sensor_frames_dropped"),
+                   "sensor_frames_dropped")
+    if sc.dropout_probability > 0.0:
+        # Added last, so the other random sources draw their seeds as in
+        # a run without dropouts.
+        dropout = b.AddSystem(RandomSource(
+            RandomDistribution.kUniform, len(StationSensors.DROPOUT_GROUPS),
+            sensor_period))
+        dropout.set_name("sensor_dropout")
+        b.Connect(dropout.get_output_port(),
+                  sensors.GetInputPort("dropout_sample"))
     station = b.Build()
     station.set_name("station")
     info = StationInfo(plant=plant, scene_graph=scene_graph,

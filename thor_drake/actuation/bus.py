@@ -110,8 +110,12 @@ class CanBus(LeafSystem):
 
 def bus_metrics(built, root_context) -> dict:
     """``bus_frames_dropped``: setpoint frames lost on the bus over the run
-    (the station output; 0 with ideal actuation)."""
+    (the station output; 0 with ideal actuation); ``sensor_frames_dropped``:
+    sensor frames lost (``sensors.dropout_probability``), summed over the
+    four groups."""
     station = built.station
     ctx = station.GetMyContextFromRoot(root_context)
     return {"bus_frames_dropped": int(station.GetOutputPort(
-        "bus_frames_dropped").Eval(ctx)[0])}
+        "bus_frames_dropped").Eval(ctx)[0]),
+            "sensor_frames_dropped": int(station.GetOutputPort(
+                "sensor_frames_dropped").Eval(ctx).sum())}
