@@ -209,3 +209,73 @@ def test_touchdown_replan_starts_the_ecmp_at_the_stance_toe():
             tr.vrp[:n, :2] - full.vrp[k:k + n, :2], axis=1))
     assert dev["toe"] < 0.02
     assert dev["centre"] > 0.05
+
+
+def _swing_with_noisy_sole(cm, sd_n, *, load_n=0.0, seed=0, **kw):
+    """The left swing of the two-step plan with the swing sole's F/T
+    reading -7 N (its weight) plus ``load_n`` plus white noise of
+    ``sd_n`` (normal force and, in proportion, the torques), drawn anew
+    every tick.  Returns the behaviour's state at the planned touchdown
+    (or at the first touchdown before it)."""
+    beh, ctx = _behavior(cm, **kw)
+    sim = Simulator(beh, ctx)
+    _load(beh, ctx, 300.0, 300.0)
+    sim.AdvanceTo(1.1)
+    st = beh._get(ctx)
+    s0 = st.sub.steps[0]
+    t_lift = st.t0 + s0.start_s + s0.double_support_s
+    sim.AdvanceTo(t_lift - PERIOD / 2)
+    rng = np.random.default_rng(seed)
+    t = sim.get_context().get_time()
+    while True:
+        st = beh._get(ctx)
+        if st.mode == "single" and t > 0.5 * (st.swing.t0 + st.swing.t1):
+            fz = -7.0 + load_n
+        else:
+            fz = -7.0
+        n = rng.standard_normal(6) * sd_n * np.array(
+            [0.1, 0.1, 0.1, 0.0, 0.0, 1.0])
+        wl = np.array([0.0, -0.035 * fz, 0.0, 0.0, 0.0, fz]) + n
+        beh.GetInputPort("foot_wrench_left").FixValue(ctx, wl)
+        beh.GetInputPort("foot_wrench_right").FixValue(
+            ctx, np.array([0.0, -0.035 * 590.0, 0.0, 0.0, 0.0, 590.0]))
+        t += PERIOD
+        sim.AdvanceTo(t)
+        st = beh._get(ctx)
+        if st.step > 0 or (st.mode == "single" and t > st.swing.t1):
+            return st
+
+
+def test_touchdown_threshold_follows_the_sensor_noise(cm):
+    """8 N of F/T noise in the air: the fixed 8 N threshold fires in
+    mid-swing, the noise-scaled one (4 x the measured 8 N) does not, and
+    still sees a real 60 N landing; at 1 N of noise the threshold stays
+    at 8 N, so a 12 N load counts."""
+    fixed = _swing_with_noisy_sole(cm, 8.0, touchdown_noise_factor=0.0)
+    assert fixed.step == 1 and fixed.log[0]["kind"] == "early"
+    quiet = _swing_with_noisy_sole(cm, 8.0)
+    assert quiet.step == 0 and quiet.mode == "single"
+    assert quiet.noise_sd == pytest.approx(8.0, rel=0.2)
+    landed = _swing_with_noisy_sole(cm, 8.0, load_n=60.0)
+    assert landed.step == 1 and landed.log[0]["kind"] == "early"
+    small = _swing_with_noisy_sole(cm, 1.0, load_n=12.0)
+    assert small.step == 1
+
+
+def test_white_noise_sd_ignores_slow_motion_and_spikes():
+    """The in-air estimate: white noise of 2 N on a 6 N, 2 Hz swing of
+    the sole's inertial load (sampled at 150 Hz) and two 80 N spikes reads
+    about 2 N, where the plain standard deviation reads over 4 N."""
+    rng = np.random.default_rng(3)
+    t = np.arange(160) * PERIOD
+    fz = -7.0 + 6.0 * np.sin(2 * np.pi * 2.0 * t) + rng.normal(0, 2.0, 160)
+    fz[[40, 90]] += 80.0
+    assert np.std(fz) > 4.0
+    assert mut.white_noise_sd(fz) == pytest.approx(2.0, rel=0.2)
+    assert mut.white_noise_sd(fz[:mut.MIN_NOISE_SAMPLES - 1]) is None
+
+
+def test_touchdown_noise_factor_is_validated():
+    with pytest.raises(ThorInputError, match="touchdown_noise_factor"):
+        mut.validate_walk(mut.Walk(plan=str(PLAN),
+                                   touchdown_noise_factor=-1.0))

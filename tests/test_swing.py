@@ -106,3 +106,18 @@ def test_detector_thresholds_cop_and_glitch_filter():
     # Contact in the first half of the swing is ignored.
     c, hit = d.step(5, _wrench(500.0), 0.3)
     assert (c, hit) == (0, False)
+
+
+def test_detector_low_threshold_override_raises_both_thresholds():
+    d = _detector()
+    base = _wrench(-6.9, cop=(0.035, 0.0))
+    assert d.contact(base + _wrench(25.0), base)
+    assert not d.contact(base + _wrench(25.0), base, low_n=30.0)
+    assert d.contact(base + _wrench(35.0), base, low_n=30.0)
+    # An override below the configured low threshold changes nothing.
+    assert not d.contact(base + _wrench(15.0), base, low_n=5.0)
+    # The high threshold (CoP not checked) is at least the low one.
+    assert d.contact(_wrench(100.0, cop=(0.3, 0.0)))
+    assert not d.contact(_wrench(100.0, cop=(0.3, 0.0)), low_n=120.0)
+    c, hit = d.step(1, base + _wrench(25.0), 0.7, base, low_n=30.0)
+    assert (c, hit) == (0, False)

@@ -57,6 +57,7 @@ import dataclasses as dc
 import math
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -84,6 +85,25 @@ GRAVITY = 9.81
 MODES = ("standing", "double", "single", "final", "safe")
 #: When the DCM plan is remade (``Walk.replan``).
 REPLAN_MODES = ("touchdown", "every_tick")
+#: Fewest in-air samples of the swing sole's normal force for its noise
+#: to set the touchdown threshold (Walk.touchdown_noise_factor).
+MIN_NOISE_SAMPLES = 10
+
+
+def white_noise_sd(samples) -> Optional[float]:
+    """The standard deviation of the white noise in ``samples`` (one per
+    controller tick), or None for fewer than :data:`MIN_NOISE_SAMPLES`:
+    the median absolute deviation of the first differences, times 1.4826
+    (a normal distribution's MAD to sd) over sqrt(2) (a difference of two
+    independent samples).  Differences drop what moves slowly (the swing
+    sole's own inertial load: through the SEAs it swings by 5-6 N sd in
+    the air, with 1 N of sensor noise), and the median drops the odd
+    spike."""
+    if len(samples) < MIN_NOISE_SAMPLES:
+        return None
+    d = np.diff(np.asarray(samples, float))
+    mad = float(np.median(np.abs(d - np.median(d))))
+    return 1.4826 * mad / math.sqrt(2.0)
 #: Toe-off stages of the trailing foot in double support (Sec. 3.5.2).
 TOE_NONE, TOE_SHIFTED, TOE_PIVOT, TOE_HELD = 0, 1, 2, 3
 
@@ -115,6 +135,17 @@ class Walk:
             0.1 s, so a higher threshold adds latency (20 N: 100 ms).
         touchdown_force_high_n: normal force above which contact counts
             without the CoP check (N).
+        touchdown_noise_factor: the low threshold is at least this many
+            times the white noise of the swing sole's normal force in the
+            air (:func:`white_noise_sd`, over the same samples as its
+            baseline: the first ``touchdown_min_swing_fraction`` of the
+            swing), and the high one at least the low one: a noisier
+            sensor raises the threshold instead of firing on noise (a
+            constant false-alarm rate detector).  4: a sample above it by
+            noise alone has odds of about 3e-5; at the default 1 N of
+            noise the 8 N threshold stands (4 x 1 N is below it), while at
+            5 N of noise a fixed 8 N fired in mid-swing (docs/robustness.md,
+            the faults campaign).  0: the fixed thresholds.
         touchdown_filter_ticks: consecutive controller ticks the contact
             condition must hold (a glitch filter; 2 ticks = 13 ms at 150 Hz).
         touchdown_min_swing_fraction: contact is ignored before this
@@ -260,6 +291,7 @@ class Walk:
     touchdown_speed_m_s: float = 0.075
     touchdown_force_low_n: float = 8.0
     touchdown_force_high_n: float = 40.0
+    touchdown_noise_factor: float = 4.0
     touchdown_filter_ticks: int = 2
     touchdown_min_swing_fraction: float = 0.5
     late_touchdown_limit_m: float = 0.05
@@ -312,7 +344,7 @@ def validate_walk(w: Walk) -> Walk:
                              "footstep plan file (e.g. plans/walk.yaml)")
     for key in ("start_time_s", "unload_s", "load_s",
                 "late_touchdown_limit_m", "touchdown_depth_m",
-                "mpc_window_s"):
+                "mpc_window_s", "touchdown_noise_factor"):
         v = getattr(w, key)
         if not (math.isfinite(v) and v >= 0):
             bad(key, ">= 0", v)
@@ -525,6 +557,8 @@ class WalkState:
         self.td_count = 0
         self.base = np.zeros(6)    # swing sole wrench in the air
         self.base_n = 0
+        self.base_fz = []          # its normal force, each tick in the air
+        self.noise_sd = None       # white-noise sd of that force (N)
         self.t_land = -1.0
         self.land_foot = -1
         self.hold = None           # (t0, t1, dcm0, dcm1) min-jerk hold
@@ -917,8 +951,12 @@ class StepBehavior(LeafSystem):
                     n = st.base_n
                     st.base = (n * st.base + wrench) / (n + 1)
                     st.base_n = n + 1
+                    st.base_fz.append(float(wrench[5]))
+            elif st.noise_sd is None:
+                st.noise_sd = white_noise_sd(st.base_fz)
             st.td_count, hit = self._detector.step(
-                st.td_count, wrench, frac, st.base)
+                st.td_count, wrench, frac, st.base,
+                low_n=self._touchdown_low_n(st))
             if not hit and cfg.step_adjustment:
                 self._adjust(st, t, x)
             if not hit and cfg.replan == "every_tick" and \
@@ -1001,7 +1039,18 @@ class StepBehavior(LeafSystem):
         st.td_count = 0
         st.base = np.zeros(6)
         st.base_n = 0
+        st.base_fz = []
+        st.noise_sd = None
         st.mode = "single"
+
+    def _touchdown_low_n(self, st) -> float:
+        """The touchdown detector's low threshold (N): the configured one,
+        or ``touchdown_noise_factor`` times the swing sole's normal-force
+        noise in the air (:func:`white_noise_sd`) if that is higher."""
+        low = self._cfg.touchdown_force_low_n
+        if st.noise_sd is None or not self._cfg.touchdown_noise_factor > 0:
+            return low
+        return max(low, self._cfg.touchdown_noise_factor * st.noise_sd)
 
     def _log_entry(self, st, t, landed, kind):
         step = self.plan.steps[st.step]

@@ -204,18 +204,23 @@ class TouchdownDetector:
     sole_y: float
     depth: float
 
-    def contact(self, wrench, baseline=None) -> bool:
+    def contact(self, wrench, baseline=None, low_n=None) -> bool:
         """The per-tick contact condition (before the glitch filter), on
         the wrench less ``baseline`` (the swing sole's own load on the
-        sensor: the mass below it, measured in the air)."""
+        sensor: the mass below it, measured in the air).  ``low_n``: a
+        low threshold above ``force_low_n`` (the high one is then at
+        least as high)."""
         if not np.all(np.isfinite(wrench)):
             return False
         if baseline is not None:
             wrench = np.asarray(wrench, float) - baseline
+        low, high = self.force_low_n, self.force_high_n
+        if low_n is not None and low_n > low:
+            low, high = low_n, max(high, low_n)
         fz = float(wrench[5])
-        if fz > self.force_high_n:
+        if fz > high:
             return True
-        if fz > self.force_low_n:
+        if fz > low:
             cop = cop_in_sole(wrench, self.depth)
             return (cop is not None
                     and self.sole_x[0] <= cop[0] <= self.sole_x[1]
@@ -223,9 +228,9 @@ class TouchdownDetector:
         return False
 
     def step(self, count: int, wrench, swing_fraction: float,
-             baseline=None):
+             baseline=None, low_n=None):
         """One tick: returns (new count, touchdown detected)."""
         if swing_fraction < self.min_swing_fraction:
             return 0, False
-        count = count + 1 if self.contact(wrench, baseline) else 0
+        count = count + 1 if self.contact(wrench, baseline, low_n) else 0
         return count, count >= self.filter_ticks
