@@ -852,6 +852,45 @@ def test_shipped_sweeps_check(path, capsys):
     assert info["cases"] >= 1 and not Path("unused").exists()
 
 
+def test_cases_runs_part_of_a_sweep_with_the_same_run_ids(tmp_path):
+    """--cases 1,3-4 runs those cases only; running the rest later into
+    the same folder reuses them (the run ids do not depend on the
+    selection), and the full sweep's summary counts all six."""
+    path = stand_sweep(tmp_path, """\
+axes:
+  terrain.friction: [0.5, 0.7, 0.9]
+  push.force_n: [[80.0, 0.0, 0.0], [0.0, 60.0, 0.0]]
+""")
+    assert mut.parse_cases("1,3-4", 6) == [1, 3, 4]
+    part = mut.run_sweep(path, tmp_path / "o", progress=False,
+                         executor=mut.InlineExecutor(fake_run),
+                         cases=mut.parse_cases("1,3-4", 6))
+    assert part["runs"] == 3 and len(CALLS) == 3
+    full = run_inline(path, tmp_path / "o")
+    assert full["runs"] == 6 and len(CALLS) == 6
+    plan = mut.plan_sweep(path)
+    ran_first = {plan.run_spec(plan.cases[i].overrides)["id"]
+                 for i in (1, 3, 4)}
+    assert ran_first == set(CALLS[:3])
+
+
+@pytest.mark.parametrize("spec, word", [
+    ("6", "outside the sweep's cases 0-5"), ("2-1", "outside"),
+    ("a", "not an index"), ("1,,2", "not an index")])
+def test_bad_cases_spec_names_it(spec, word):
+    with pytest.raises(ThorInputError, match=word):
+        mut.parse_cases(spec, 6)
+
+
+def test_dry_run_lists_case_indices(tmp_path, capsys):
+    path = stand_sweep(tmp_path, "axes:\n  terrain.friction: [0.5, 0.7]\n")
+    assert cli.main(["sweep", str(path), "--out", "unused",
+                     "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "  [0] case terrain.friction=0.5" in out
+    assert "  [1] case terrain.friction=0.7" in out
+
+
 def test_the_example_sweep_bisects_eight_push_directions():
     plan = mut.plan_sweep(REPO / "diagrams" / "sweeps" /
                           "stand_double_push_directions.yaml")

@@ -1409,8 +1409,35 @@ def report_sweep(path, out) -> dict:
     return write_results(plan, tasks, out)
 
 
+def parse_cases(spec: str, n: int) -> list:
+    """Case indices from ``spec``: comma-separated indices and inclusive
+    ranges (``"57,60-79"``), each in [0, n); sorted, without repeats.
+
+    Raises:
+        ThorInputError: a malformed item or an index out of range.
+    """
+    out = set()
+    for item in spec.split(","):
+        item = item.strip()
+        lo, sep, hi = item.partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise ThorInputError(
+                f"--cases: {item!r} is not an index or a range like "
+                "60-79") from None
+        if not (0 <= a <= b < n):
+            raise ThorInputError(
+                f"--cases: {item!r} is outside the sweep's cases 0-{n - 1} "
+                "(--dry-run lists them)")
+        out.update(range(a, b + 1))
+    return sorted(out)
+
+
 def run_sweep(path, out, *, workers=None, ray=None, executor=None,
-              run_fn=None, progress=True, retry_errors=False) -> dict:
+              run_fn=None, progress=True, retry_errors=False,
+              cases=None) -> dict:
     """Plans, runs (resuming from ``out``) and summarizes a sweep.
 
     Args:
@@ -1425,6 +1452,8 @@ def run_sweep(path, out, *, workers=None, ray=None, executor=None,
         progress: print the progress line on stderr.
         retry_errors: run again the runs in ``out`` that raised (those
             that crashed or timed out are always run again).
+        cases: run only these case indices (:func:`parse_cases`); the
+            summary then counts only their runs.
 
     Returns:
         The summary (also in ``out``/summary.json).
@@ -1432,6 +1461,8 @@ def run_sweep(path, out, *, workers=None, ray=None, executor=None,
     from thor_drake.io import make_output_dir, write_atomic
 
     plan = plan_sweep(path)
+    if cases is not None:
+        plan.cases = [plan.cases[i] for i in cases]
     out = make_output_dir(out)
     store = RunStore(out)
     write_atomic(out / "sweep.yaml", Path(path).read_text())
@@ -1474,6 +1505,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--retry-errors", action="store_true",
                    help="run again the runs in DIR that raised an error "
                    "(runs that crashed or timed out always run again)")
+    p.add_argument("--cases", default=None, metavar="SPEC",
+                   help="run only these cases, by the indices --dry-run "
+                   "lists: e.g. 57,60-79 (the rest are neither run nor "
+                   "counted)")
     p.add_argument("--dry-run", action="store_true",
                    help="check the sweep and list its cases; run nothing")
     p.add_argument("--report", action="store_true",
@@ -1501,12 +1536,19 @@ def _sweep(args) -> int:
             print(f"{info['cases']} cases, at most {info['max_runs']} runs "
                   f"of {info['duration_s']:g} s ({info['scenario']})")
             for c in plan.cases:
-                print("  " + _case_text(c))
+                print(f"  [{c.index}] " + _case_text(c))
         return 0
+    cases = None
+    if args.cases is not None:
+        if args.report:
+            raise ThorInputError("--cases runs part of a sweep; --report "
+                                 "reports every run in DIR: give one")
+        cases = parse_cases(args.cases, len(plan_sweep(args.sweep).cases))
     try:
         summary = (report_sweep(args.sweep, args.out) if args.report else
                    run_sweep(args.sweep, args.out, workers=args.workers,
-                             ray=args.ray, retry_errors=args.retry_errors))
+                             ray=args.ray, retry_errors=args.retry_errors,
+                             cases=cases))
     except KeyboardInterrupt:
         print(f"thor-drake: sweep interrupted; the finished runs are in "
               f"{Path(args.out) / 'runs'}, and the same command resumes",
