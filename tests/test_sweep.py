@@ -430,8 +430,11 @@ axes:
 
 
 def test_crashed_and_hung_processes_are_recorded(tmp_path):
+    # The timeout must leave the good run (a spawned process that imports
+    # the package) time to finish on a loaded machine: at 5 s it once
+    # timed out under a load of 6 on 2 cores.
     path = stand_sweep(tmp_path, """\
-run_timeout_s: 5
+run_timeout_s: 20
 axes:
   terrain.friction: [0.2, 0.1, 0.05, 0.8]
 """)
@@ -442,7 +445,7 @@ axes:
             json.loads((out / "runs.json").read_text())}
     assert rows[0.2]["error"] == "the run's process exited with code 3"
     assert rows[0.1]["error"] == "the run's process was killed by SIGKILL"
-    assert rows[0.05]["error"] == "timed out after 5 s (run_timeout_s)"
+    assert rows[0.05]["error"] == "timed out after 20 s (run_timeout_s)"
     assert rows[0.8]["status"] == "ok" and rows[0.8]["success"] is True
     assert summary["errors"] == 3
     assert rows[0.2]["error_kind"] == rows[0.1]["error_kind"] == "crash"
