@@ -575,6 +575,29 @@ def test_wilson_interval():
     lo, hi = mut.wilson_interval(20, 20)
     assert hi == 1.0 and lo == pytest.approx(0.8389, abs=1e-4)
     assert all(math.isnan(x) for x in mut.wilson_interval(0, 0))
+    # Exact ends at 0 and n successes (10 of 10 used to give
+    # 0.9999999999999999, 0 of 3 a lower end of 5.6e-17), and the
+    # interval always holds the observed rate.
+    for n in range(1, 60):
+        assert mut.wilson_interval(n, n)[1] == 1.0
+        assert mut.wilson_interval(0, n)[0] == 0.0
+        for k in range(n + 1):
+            lo, hi = mut.wilson_interval(k, n)
+            assert lo <= k / n <= hi
+
+
+def test_one_axis_plot_with_full_and_empty_cells(tmp_path):
+    """A one-axis sweep whose cells are 10 of 10, 0 of 3 and not run yet
+    (a report part of the way) plots its success-rate bars."""
+    cells = [{"params": {"a": v}, "runs": n, "successes": k,
+              "success_rate": (k / n if n else None),
+              "wilson95": list(mut.wilson_interval(k, n)) if n else
+              [None, None], "errors": 0}
+             for v, n, k in ((0.0, 10, 10), (0.1, 3, 0), (0.2, 0, 0))]
+    files = mut.write_plots({"cells": cells, "axes": ["a"],
+                             "success": "not_fell", "cases": None},
+                            tmp_path)
+    assert [Path(f).name for f in files] == ["success_rate.png"]
 
 
 def test_success_criteria():

@@ -1086,7 +1086,12 @@ def wilson_interval(successes: int, n: int, z: float = WILSON_Z_95):
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # The interval always holds the observed rate; at 0 and n successes
+    # its end is exactly 0 or 1 (rounding put it a few ulp off, and a
+    # bar plot's error bars then came out negative).
+    lo = 0.0 if successes == 0 else min(p, max(0.0, centre - half))
+    hi = 1.0 if successes == n else max(p, min(1.0, centre + half))
+    return (lo, hi)
 
 
 def _scalar(v):
@@ -1266,10 +1271,12 @@ def write_plots(summary, out: Path) -> list:
         if len(axes) == 1:
             x = list(range(len(cells)))
             rates = [c["success_rate"] or 0.0 for c in cells]
-            err = [[(c["success_rate"] or 0) - (c["wilson95"][0] or 0)
-                    for c in cells],
-                   [(c["wilson95"][1] or 0) - (c["success_rate"] or 0)
-                    for c in cells]]
+            # A cell without runs yet (a sweep reported part of the way)
+            # has no rate and no interval: no bar.
+            err = [[max(0.0, (c["success_rate"] or 0)
+                        - (c["wilson95"][0] or 0)) for c in cells],
+                   [max(0.0, (c["wilson95"][1] or 0)
+                        - (c["success_rate"] or 0)) for c in cells]]
             ax.bar(x, rates, yerr=err, capsize=4, color="tab:blue")
             ax.set_xticks(x, [label(c["params"][axes[0]]) for c in cells],
                           rotation=30, ha="right")
