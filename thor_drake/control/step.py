@@ -954,6 +954,9 @@ class StepBehavior(LeafSystem):
                     st.base_fz.append(float(wrench[5]))
             elif st.noise_sd is None:
                 st.noise_sd = white_noise_sd(st.base_fz)
+                # Not needed again this swing: the state copied every tick
+                # no longer carries it.
+                st.base_fz = []
             st.td_count, hit = self._detector.step(
                 st.td_count, wrench, frac, st.base,
                 low_n=self._touchdown_low_n(st))
